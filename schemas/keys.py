@@ -1,0 +1,46 @@
+"""The one registry of Zenoh key expressions. No key literal appears anywhere else.
+
+Layout:
+  paas/planner/plan                      queryable: PlanRequest -> PlanReply
+  paas/alive/<service>/<instance>        liveliness token of every running service
+  paas/session/<id>/...                  one simulation session (clock, map, ground truth, ...)
+"""
+
+from __future__ import annotations
+
+import re
+
+ROOT = "paas"
+
+PLANNER_PLAN = f"{ROOT}/planner/plan"
+"""Queryable of every planner replica (declared identically, not `complete`)."""
+
+ALIVE_PREFIX = f"{ROOT}/alive"
+ALIVE_ALL = f"{ALIVE_PREFIX}/**"
+
+SESSION_PREFIX = f"{ROOT}/session"
+
+_CHUNK = re.compile(r"^[A-Za-z0-9_.\-]+$")
+
+
+def _chunk(value: str, what: str) -> str:
+    """Validate one key chunk: no '/', '*', '$', '?', '#' or empty names."""
+    if not _CHUNK.match(value):
+        raise ValueError(f"invalid {what} {value!r}: use letters, digits, '_', '-', '.'")
+    return value
+
+
+def alive(service: str, instance: str) -> str:
+    """Liveliness token key of one service instance."""
+    return f"{ALIVE_PREFIX}/{_chunk(service, 'service name')}/{_chunk(instance, 'instance id')}"
+
+
+def alive_of(service: str) -> str:
+    """Liveliness selector matching every instance of `service`."""
+    return f"{ALIVE_PREFIX}/{_chunk(service, 'service name')}/*"
+
+
+def session(session_id: str, *path: str) -> str:
+    """Key below one simulation session's namespace, e.g. session('s1', 'clock')."""
+    parts = [SESSION_PREFIX, _chunk(session_id, "session id"), *(_chunk(p, "key part") for p in path)]
+    return "/".join(parts)
