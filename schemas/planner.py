@@ -52,6 +52,7 @@ CostTerm = Literal[
     "lat_offset",  # k_d d_j^2
     "distance_deviation",  # k_s (s_d - s_j)^2 (stopping, following, merging)
     "speed_deviation",  # k_v (s'_d - s'_j)^2 (velocity keeping)
+    "progress",  # k_p (s'_d - mean s')^2: progress a target-point mode gives up (extension of the paper)
     "collision_risk",  # sum of probability-weighted overlaps with unlikely hypotheses
 ]
 COST_TERMS: tuple[str, ...] = CostTerm.__args__  # type: ignore[attr-defined]
@@ -193,6 +194,10 @@ class PlanStats(Struct, kw_only=True):
     deadline_ms: float = 0.0
     deadline_exceeded: bool = False
     stitched: bool = False
+    stage_ms: Annotated[dict[str, float], M(description="compute time per planning stage, ms")] = {}
+    skipped_offsets: Annotated[int, M(description="lateral offsets not sampled where 1 - kappa d < 0.2")] = 0
+    lead_id: str | int | None = None
+    active_stop: Annotated[float | None, M(description="distance from the front bumper to the active stop, m")] = None
 
 
 class CandidateInfo(Struct, kw_only=True):

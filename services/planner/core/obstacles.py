@@ -1,0 +1,141 @@
+"""Obstacle hypotheses resampled onto the plan's time grid ("tracks"), with their disk models.
+
+Each obstacle contributes one track per prediction hypothesis (constant velocity when it has
+none). Samples are linearly interpolated onto t_k = k dt (yaw unwrapped), extrapolated at the
+last sample's velocity beyond the prediction, and probabilities renormalised to sum to 1.
+Tracks at least `p_min` likely are hard constraints; the others only add a risk cost.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from schemas.planner import Obstacle
+from services.planner.core.collision import disk_model
+
+
+@dataclass(frozen=True)
+class Tracks:
+    """M obstacle hypotheses on K time steps; per-track arrays are (M,), trajectories (M, K)."""
+
+    x: np.ndarray
+    y: np.ndarray
+    yaw: np.ndarray
+    obstacle: np.ndarray  # index into the request's obstacle list
+    probability: np.ndarray
+    hard: np.ndarray  # bool: probability >= p_min
+    length: np.ndarray
+    width: np.ndarray
+    kind: np.ndarray  # str kinds
+    disk_offsets: np.ndarray  # (M, D) disk centres along the heading, m (NaN-padded)
+    disk_radius: np.ndarray  # (M,) common radius of the track's disks, m
+    bound_radius: np.ndarray  # (M,) radius of a circle about the centre covering all disks, m
+    ids: list  # obstacle id per obstacle index
+    cos_yaw: np.ndarray  # (M, K)
+    sin_yaw: np.ndarray  # (M, K)
+
+    @property
+    def count(self) -> int:
+        return int(self.x.shape[0])
+
+
+def _resample(t_grid: np.ndarray, dt: float, xs, ys, yaws, v_fallback: float):
+    """One hypothesis onto t_grid, constant velocity beyond its last sample."""
+    xs, ys = np.asarray(xs, dtype=float), np.asarray(ys, dtype=float)
+    yaws = np.unwrap(np.asarray(yaws, dtype=float))
+    n = xs.size
+    tp = dt * np.arange(n)
+    x = np.interp(t_grid, tp, xs)
+    y = np.interp(t_grid, tp, ys)
+    yaw = np.interp(t_grid, tp, yaws)
+    beyond = t_grid > tp[-1]
+    if np.any(beyond):
+        if n >= 2:
+            vx, vy = (xs[-1] - xs[-2]) / dt, (ys[-1] - ys[-2]) / dt
+        else:
+            vx, vy = v_fallback * np.cos(yaws[-1]), v_fallback * np.sin(yaws[-1])
+        tail = t_grid[beyond] - tp[-1]
+        x[beyond] = xs[-1] + vx * tail
+        y[beyond] = ys[-1] + vy * tail
+        yaw[beyond] = yaws[-1]
+    return x, y, yaw
+
+
+def build_tracks(obstacles: list[Obstacle], t_grid: np.ndarray, *, p_min: float, disks: int) -> Tracks:
+    """Resample every obstacle's hypotheses (or its constant-velocity motion) onto t_grid."""
+    K = t_grid.size
+    xs, ys, yaws, owner, prob, lens, wids, kinds = [], [], [], [], [], [], [], []
+    for i, ob in enumerate(obstacles):
+        v = 0.0 if ob.kind == "static" else ob.v
+        if ob.predictions:
+            total = sum(max(p.probability, 0.0) for p in ob.predictions)
+            for p in ob.predictions:
+                w = p.probability / total if total > 0 else 1.0 / len(ob.predictions)
+                x, y, yaw = _resample(t_grid, p.dt, p.x, p.y, p.yaw, v)
+                xs.append(x)
+                ys.append(y)
+                yaws.append(yaw)
+                owner.append(i)
+                prob.append(w)
+        else:
+            xs.append(ob.x + v * np.cos(ob.yaw) * t_grid)
+            ys.append(ob.y + v * np.sin(ob.yaw) * t_grid)
+            yaws.append(np.full(K, ob.yaw))
+            owner.append(i)
+            prob.append(1.0)
+        n_new = len(xs) - len(lens)
+        lens += [ob.length] * n_new
+        wids += [ob.width] * n_new
+        kinds += [ob.kind] * n_new
+    M = len(xs)
+    if M == 0:
+        empty = np.zeros((0, K))
+        return Tracks(
+            x=empty,
+            y=empty,
+            yaw=empty,
+            obstacle=np.zeros(0, int),
+            probability=np.zeros(0),
+            hard=np.zeros(0, bool),
+            length=np.zeros(0),
+            width=np.zeros(0),
+            kind=np.zeros(0, dtype=object),
+            disk_offsets=np.zeros((0, 1)),
+            disk_radius=np.zeros(0),
+            bound_radius=np.zeros(0),
+            ids=[],
+            cos_yaw=empty,
+            sin_yaw=empty,
+        )
+    lens_a, wids_a = np.asarray(lens), np.asarray(wids)
+    kinds_a = np.asarray(kinds, dtype=object)
+    n_disks = np.where(kinds_a == "pedestrian", 1, disks)
+    offsets = np.full((M, int(n_disks.max())), np.nan)
+    radius = np.empty(M)
+    for k in np.unique(n_disks):
+        sel = n_disks == k
+        off, r = disk_model(lens_a[sel], wids_a[sel], int(k), pedestrian=(k == 1))
+        offsets[sel, : int(k)] = off
+        radius[sel] = r
+    bound = np.nanmax(np.abs(offsets), axis=1) + radius
+    prob_a = np.asarray(prob)
+    yaw_a = np.vstack(yaws)
+    return Tracks(
+        x=np.vstack(xs),
+        y=np.vstack(ys),
+        yaw=yaw_a,
+        cos_yaw=np.cos(yaw_a),
+        sin_yaw=np.sin(yaw_a),
+        obstacle=np.asarray(owner),
+        probability=prob_a,
+        hard=prob_a >= p_min - 1e-12,
+        length=lens_a,
+        width=wids_a,
+        kind=kinds_a,
+        disk_offsets=offsets,
+        disk_radius=radius,
+        bound_radius=bound,
+        ids=[ob.id for ob in obstacles],
+    )

@@ -1,0 +1,603 @@
+"""The Frenet lattice planner (paper section II, Algorithm 1 lines 5-7), vectorised.
+
+One call of `Planner.plan`:
+  1. reference line and the ego's Frenet start state (stitched to the previous plan if close);
+  2. obstacle hypotheses on the time grid; stop points, lead and merge gap projected on the path;
+  3. the lattice: every active mode's longitudinal profiles x lateral offsets (lattice.py);
+  4. all candidates x time steps at once: Frenet -> Cartesian, kinematic limits, road bounds,
+     stop points, lead gap (constraints), 3-disk space-time collision (collision.py), costs;
+  5. the lowest total cost among feasible, collision-free candidates, else a stopping fallback.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from schemas.planner import CandidateInfo, PlanReply, PlanRequest, PlanStats, Trajectory
+from services.planner.core import lattice
+from services.planner.core import polynomials as poly
+from services.planner.core.collision import check as collision_check
+from services.planner.core.collision import disk_model
+from services.planner.core.obstacles import Tracks, build_tracks
+from services.planner.core.params import PlannerParams, StyleParams, style_params
+from services.planner.core.reference_line import CartesianState, FrenetState, ReferenceLine
+
+REASON_ORDER = (
+    "stop_point",
+    "off_road",
+    "lead_gap",
+    "reversing",
+    "speed",
+    "accel",
+    "lon_jerk",
+    "lat_jerk",
+    "curvature",
+    "lat_accel",
+)
+
+
+class Planner:
+    """Stateless lattice planner; one instance serves any number of requests."""
+
+    def __init__(self, params: PlannerParams | None = None):
+        self.params = params or PlannerParams()
+
+    # ------------------------------------------------------------------ entry
+    def plan(self, req: PlanRequest, received: float | None = None) -> PlanReply:
+        """Plan for a validated request. `received` is the perf_counter time of receipt."""
+        t_start = received if received is not None else time.perf_counter()
+        ctx = _Context(req, self.params, style_params(req.style))
+        reply = ctx.run()
+        reply.stats.compute_ms = (time.perf_counter() - t_start) * 1e3
+        reply.stats.deadline_ms = req.options.deadline_ms
+        reply.stats.deadline_exceeded = reply.stats.compute_ms > req.options.deadline_ms
+        return reply
+
+
+class _Context:
+    """Working state of one planning cycle."""
+
+    def __init__(self, req: PlanRequest, p: PlannerParams, sp: StyleParams):
+        self._t_mark = time.perf_counter()
+        self.req, self.p, self.sp = req, p, sp
+        o = req.options
+        self.dt = o.dt
+        self.K = round(o.horizon / o.dt) + 1
+        self.t = o.dt * np.arange(self.K)
+        self.horizons = sorted({min(max(T, o.dt), (self.K - 1) * o.dt) for T in o.horizons})
+        ext = max(60.0, p.v_max * o.horizon * 1.2)
+        self.ref = ReferenceLine(req.reference_path.x, req.reference_path.y, extension=ext)
+        self.ego_len, self.ego_wid = req.ego.length, req.ego.width
+        self.ego_offsets, self.ego_radius = disk_model(self.ego_len, self.ego_wid, p.disks)
+        self.stats = PlanStats()
+
+    def _mark(self, stage: str) -> None:
+        """Add the time since the previous mark to stats.stage_ms[stage]."""
+        now = time.perf_counter()
+        self.stats.stage_ms[stage] = self.stats.stage_ms.get(stage, 0.0) + (now - self._t_mark) * 1e3
+        self._t_mark = now
+
+    # ------------------------------------------------------------------ start state
+    def _start_state(self) -> tuple[CartesianState, bool]:
+        e, prev = self.req.ego, self.req.previous_trajectory
+        kappa = e.kappa if e.kappa is not None else 0.0
+        own = CartesianState(x=e.x, y=e.y, yaw=e.yaw, v=e.v, a=e.a, kappa=kappa)
+        if prev is None or prev.stamp is None:
+            return own, False
+        tr = self.req.stamp - prev.stamp
+        t = np.asarray(prev.t)
+        if not (t[0] <= tr <= t[-1]):
+            return own, False
+        at = {f: float(np.interp(tr, t, getattr(prev, f))) for f in ("x", "y", "v", "a", "kappa")}
+        yaw = float(np.interp(tr, t, np.unwrap(prev.yaw)))
+        close = np.hypot(at["x"] - e.x, at["y"] - e.y) <= self.p.stitch_position_tolerance
+        if close and abs(at["v"] - e.v) <= self.p.stitch_speed_tolerance:
+            return CartesianState(
+                x=at["x"], y=at["y"], yaw=yaw, v=max(at["v"], 0.0), a=at["a"], kappa=at["kappa"]
+            ), True
+        return own, False
+
+    # ------------------------------------------------------------------ run
+    def run(self) -> PlanReply:
+        req, p, sp = self.req, self.p, self.sp
+        start, stitched = self._start_state()
+        self.start_cart = start
+        fs = self.ref.to_frenet(start)
+        st = lattice.Start(s=fs.s, s_dot=max(fs.s_dot, 0.0), s_ddot=fs.s_ddot, d=fs.d, d_dot=fs.d_dot, d_ddot=fs.d_ddot)
+        self.st = st
+        self.stats.stitched = stitched
+        self._mark("reference_line")
+        self.low_speed = start.v < p.low_speed
+        tracks = build_tracks(req.obstacles, self.t, p_min=p.p_min, disks=p.disks)
+        self.tracks = tracks
+        self._project_tracks()
+        self._mark("obstacles")
+        stop_s = self._active_stop()
+        v_target = self._target_speed()
+        offsets = self._lateral_offsets()
+        lead = self._lead()
+        lon = lattice.LonSet()
+        dv = (
+            1.38
+            if len(req.options.speed_offsets) < 2
+            else float(np.min(np.abs(np.diff(sorted(req.options.speed_offsets)))) or 1.38)
+        )
+        lattice.velocity_keeping(lon, st, v_target, self.horizons, req.options.speed_offsets, offsets)
+        if stop_s is not None:
+            lattice.stopping(lon, st, stop_s - 0.5 * self.ego_len, self.horizons, req.options.stop_offsets, offsets)
+        if lead is not None:
+            m, fn = lead
+            dl = self.track_d[m, 0]
+            half = 0.5 * (self.ego_wid + tracks.width[m])
+            lat = offsets[np.abs(offsets - dl) < half]
+            if lat.size == 0:
+                lat = offsets[[int(np.argmin(np.abs(offsets - dl)))]]
+            gap = sp.D0 + 0.5 * (self.ego_len + tracks.length[m])
+            lattice.following(lon, st, fn, gap, sp.tau, self.horizons, req.options.stop_offsets, dv, lat)
+            self.stats.lead_id = tracks.ids[int(tracks.obstacle[m])]
+        if req.target_lane is not None:
+            pv, fv, gpv, gfv = self._merge_gap()
+            lattice.merging(
+                lon,
+                st,
+                pv,
+                fv,
+                gpv,
+                gfv,
+                sp.tau,
+                v_target,
+                self.horizons,
+                req.options.stop_offsets,
+                dv,
+                req.target_lane.d,
+            )
+        lon.finish()
+        self._mark("lattice")
+        return self._evaluate(lon, v_target, stop_s)
+
+    # ------------------------------------------------------------------ inputs
+    def _project_tracks(self):
+        """Frenet (s, d) of every track sample near the path; far tracks get NaN."""
+        tr = self.tracks
+        M, K = tr.x.shape
+        self.track_s = np.full((M, K), np.nan)
+        self.track_d = np.full((M, K), np.nan)
+        self.track_along = np.zeros(M, dtype=bool)
+        if M == 0:
+            return
+        rx, ry = self.ref.table_x, self.ref.table_y
+        pad = 30.0
+        near = (
+            (tr.x.max(1) >= rx.min() - pad)
+            & (tr.x.min(1) <= rx.max() + pad)
+            & (tr.y.max(1) >= ry.min() - pad)
+            & (tr.y.min(1) <= ry.max() + pad)
+        )
+        idx = np.flatnonzero(near)
+        if idx.size:
+            window = max(self.st.s_dot, self.req.desired_speed) * self.p.lead_lookahead_time + 80.0
+            s, d = self.ref.project(tr.x[idx].ravel(), tr.y[idx].ravel(), exact=False, s_hint=self.st.s, window=window)
+            self.track_s[idx] = s.reshape(idx.size, K)
+            self.track_d[idx] = d.reshape(idx.size, K)
+        # Same-direction (or stopped) tracks: candidates for lead and gap rules; oncoming and
+        # crossing ones are left to the collision check.
+        s0 = np.where(np.isfinite(self.track_s[:, 0]), self.track_s[:, 0], 0.0)
+        rh = self.ref.sample(s0)[2]
+        speed0 = np.hypot(tr.x[:, 1] - tr.x[:, 0], tr.y[:, 1] - tr.y[:, 0]) / self.dt
+        self.track_along = np.isfinite(self.track_s[:, 0]) & ((speed0 <= 0.5) | (np.cos(tr.yaw[:, 0] - rh) >= 0.5))
+
+    def _active_stop(self) -> float | None:
+        """Arc length of the nearest active stop point for the front bumper, or None."""
+        p, st = self.p, self.st
+        front = st.s + 0.5 * self.ego_len
+        best = None
+        for stop in self.req.stops:
+            s, d = self.ref.project(stop.x, stop.y)
+            s, d = float(s[0]), float(d[0])
+            if abs(d) > p.stop_ignore_distance or s < front - p.stop_behind_tolerance:
+                continue
+            if stop.kind == "yellow_light":
+                dist = max(s - front, 0.0)
+                need = st.s_dot**2 / (2.0 * dist) if dist > 1e-6 else (np.inf if st.s_dot > 0.1 else 0.0)
+                if need > self.sp.a_brake_comfort:
+                    continue  # cannot stop comfortably: proceed through yellow
+            s = max(s, front)  # a stop slightly behind the bumper holds the ego where it is
+            best = s if best is None else min(best, s)
+        if best is not None:
+            self.stats.active_stop = best - front
+        return best
+
+    def _target_speed(self) -> float:
+        """Desired speed capped by v_max and by the curvature ahead (with room to brake)."""
+        p, sp, st = self.p, self.sp, self.st
+        v = min(self.req.desired_speed, p.v_max)
+        reach = max(st.s_dot, v) * self.req.options.horizon + 10.0
+        ts = self.ref.table_s
+        lo, hi = np.searchsorted(ts, st.s), np.searchsorted(ts, st.s + reach)
+        if hi > lo:
+            k = np.abs(self.ref.table_kappa[lo:hi])
+            v_curve = np.sqrt(sp.a_lat_max / np.maximum(k, 1e-9))
+            allowed = np.sqrt(v_curve**2 + 2.0 * sp.a_brake_comfort * np.maximum(ts[lo:hi] - st.s, 0.0))
+            v = min(v, float(allowed.min()))
+        return v
+
+    def _lateral_offsets(self) -> np.ndarray:
+        """Terminal offsets d_j where 1 - kappa d >= min_one_minus_kd ahead; d_0 added at low speed."""
+        p, st = self.p, self.st
+        d = np.asarray(self.req.options.lateral_offsets, dtype=float)
+        if self.low_speed:
+            d = np.unique(np.concatenate([d, [st.d]]))
+        reach = max(st.s_dot, self.req.desired_speed) * self.req.options.horizon + 5.0
+        ts = self.ref.table_s
+        lo, hi = (
+            np.searchsorted(ts, st.s),
+            max(np.searchsorted(ts, st.s + reach), np.searchsorted(ts, st.s) + 1),
+        )
+        k = self.ref.table_kappa[lo:hi]
+        ok = np.all(1.0 - k[None, :] * d[:, None] >= p.min_one_minus_kd, axis=1)
+        self.stats.skipped_offsets = int(np.count_nonzero(~ok))
+        return d[ok]
+
+    def _along(self, m: int):
+        """(s, s', s'') of track m at time T, by finite differences on the grid."""
+        s = self.track_s[m]
+        v = np.gradient(s, self.dt)
+        a = np.clip(np.gradient(v, self.dt), -8.0, 4.0)
+
+        def at(T):
+            return np.interp(T, self.t, s), np.maximum(np.interp(T, self.t, v), 0.0), np.interp(T, self.t, a)
+
+        return at
+
+    def _best_tracks(self) -> np.ndarray:
+        """Index of each obstacle's most likely track (M_obstacles,)."""
+        tr = self.tracks
+        order = np.lexsort((-tr.probability, tr.obstacle))
+        first = np.ones(order.size, dtype=bool)
+        first[1:] = tr.obstacle[order][1:] != tr.obstacle[order][:-1]
+        return order[first]
+
+    def _lead(self):
+        """Nearest obstacle ahead in the ego's corridor, moving along the path (or stopped)."""
+        tr, st = self.tracks, self.st
+        if tr.count == 0:
+            return None
+        m = self._best_tracks()
+        s0, d0 = self.track_s[m, 0], self.track_d[m, 0]
+        half = 0.5 * (self.ego_wid + tr.width[m]) + self.p.corridor_margin
+        reach = st.s + max(st.s_dot, self.req.desired_speed) * self.p.lead_lookahead_time + 30.0
+        with np.errstate(invalid="ignore"):
+            ok = self.track_along[m] & (s0 - 0.5 * tr.length[m] > st.s) & (s0 <= reach) & (np.abs(d0 - st.d) < half)
+        if not np.any(ok):
+            return None
+        best = int(m[ok][np.argmin(s0[ok])])
+        return best, self._along(best)
+
+    def _merge_gap(self):
+        """Nearest vehicles ahead (pv) and behind (fv) in the target lane, as callables of T."""
+        tl, tr, st = self.req.target_lane, self.tracks, self.st
+        pv = fv = None
+        for m in self._best_tracks():
+            s0, d0 = self.track_s[m, 0], self.track_d[m, 0]
+            if not np.isfinite(s0) or abs(d0 - tl.d) >= 0.5 * tl.width or tr.kind[m] == "pedestrian":
+                continue
+            if s0 > st.s:
+                pv = m if pv is None or s0 < self.track_s[pv, 0] else pv
+            elif fv is None or s0 > self.track_s[fv, 0]:
+                fv = m
+        gap = self.sp.D0 + 0.5 * self.ego_len
+        return (
+            None if pv is None else self._along(pv),
+            None if fv is None else self._along(fv),
+            gap + (0.5 * tr.length[pv] if pv is not None else 0.0),
+            gap + (0.5 * tr.length[fv] if fv is not None else 0.0),
+        )
+
+    # ------------------------------------------------------------------ evaluation
+    def _evaluate(self, lon: lattice.LonSet, v_target: float, stop_s: float | None) -> PlanReply:
+        req, p, sp, st, t = self.req, self.p, self.sp, self.st, self.t
+        counts = np.fromiter((lat.size for lat in lon.lateral), dtype=np.intp, count=len(lon.lateral))
+        cand_lon = np.repeat(np.arange(counts.size), counts)
+        cand_d = np.concatenate(lon.lateral) if lon.lateral else np.zeros(0)
+        N = cand_lon.size
+        modes = np.asarray(lon.mode, dtype=object)
+        cand_mode = modes[cand_lon]
+        T = lon.T[cand_lon]
+        self.stats.candidates = N
+        self.stats.per_mode = (
+            {m: int(c) for m, c in zip(*np.unique(cand_mode, return_counts=True), strict=True)} if N else {}
+        )
+        if N == 0:
+            return self._fallback()
+        # Longitudinal profiles (P, K) -> candidates (N, K).
+        ls, lv, la, lj = poly.evaluate(lon.coef, lon.T, t)
+        s, sd, sdd, sddd = ls[cand_lon], lv[cand_lon], la[cand_lon], lj[cand_lon]
+        J_s = poly.jerk_integral(lon.coef, lon.T)[cand_lon]
+        # Lateral.
+        if self.low_speed:
+            d, dd, ddd, dddd, J_d = self._lateral_low_speed(cand_d, s, sd, sdd, sddd, T)
+        else:
+            key = np.round(np.stack([cand_d, T], axis=1), 9)
+            uniq, inv = np.unique(key, axis=0, return_inverse=True)
+            inv = inv.ravel()
+            c = poly.quintic(st.d, st.d_dot, st.d_ddot, uniq[:, 0], 0.0, 0.0, uniq[:, 1])
+            pd, pv_, pa, pj = poly.evaluate(c, uniq[:, 1], t)
+            d, dd, ddd, dddd = pd[inv], pv_[inv], pa[inv], pj[inv]
+            J_d = poly.jerk_integral(c, uniq[:, 1])[inv]
+        ref_pts = self.ref.sample_frame(s)
+        cart = self.ref.to_cartesian(FrenetState(s=s, s_dot=sd, s_ddot=sdd, d=d, d_dot=dd, d_ddot=ddd), ref=ref_pts)
+        x, y, v, a, kappa = cart.x, cart.y, cart.v, cart.a, cart.kappa
+        yaw = self._fill_standstill_yaw(cart.yaw, v)
+        self._mark("trajectories")
+        # Constraints.
+        rej = {}
+        rej["lon_jerk"] = np.any(np.abs(sddd) > sp.j_max + 1e-9, axis=1)
+        rej["lat_jerk"] = np.any(np.abs(dddd) > sp.j_max + 1e-9, axis=1)
+        a_lim = max(sp.a_max, abs(float(self.start_cart.a)) + 1e-6)
+        rej["accel"] = np.any(np.abs(a) > a_lim, axis=1)
+        rej["reversing"] = np.any(sd < -0.01, axis=1)
+        rej["speed"] = np.any(v > p.v_max + 1e-6, axis=1)
+        moving = v > 0.05
+        k0 = abs(float(self.start_cart.kappa))
+        rej["curvature"] = np.any(moving & (np.abs(kappa) > max(p.kappa_max, k0 + 1e-6)), axis=1)
+        lat_acc = v * v * np.abs(kappa)
+        lat0 = float(self.start_cart.v) ** 2 * k0
+        rej["lat_accel"] = np.any(moving & (lat_acc > max(sp.a_lat_max, lat0 + 1e-6)), axis=1)
+        rej["off_road"] = self._off_road(s, d, cart.cos_rel, cart.sin_rel)
+        front = s + 0.5 * self.ego_len
+        if stop_s is not None:
+            rej["stop_point"] = np.any(front > stop_s + 0.05, axis=1)
+        else:
+            rej["stop_point"] = np.zeros(N, dtype=bool)
+        rej["lead_gap"] = self._lead_gap(s, d, sd)
+        feasible = ~np.logical_or.reduce([rej[r] for r in REASON_ORDER])
+        self._mark("constraints")
+        # Collision.
+        _, _, _, cos_h, sin_h, _, _ = ref_pts
+        moving_xy = v > 1e-6
+        ego_cos = np.where(moving_xy, cos_h * cart.cos_rel - sin_h * cart.sin_rel, np.cos(yaw))
+        ego_sin = np.where(moving_xy, sin_h * cart.cos_rel + cos_h * cart.sin_rel, np.sin(yaw))
+        hits = collision_check(
+            x, y, yaw, self.ego_offsets, self.ego_radius, self.tracks, p.collision_margin, ego_cos, ego_sin
+        )
+        tr = self.tracks
+        hard_hit = hits[:, tr.hard].any(axis=1) if tr.count else np.zeros(N, dtype=bool)
+        risk = p.k_risk * (hits[:, ~tr.hard] * tr.probability[~tr.hard]).sum(axis=1) if tr.count else np.zeros(N)
+        rej["collision"] = hard_hit
+        self._mark("collision")
+        valid = feasible & ~hard_hit
+        # Costs (paper eqs. 4, 9, 11) plus progress and risk.
+        vk = lon.velocity_keeping[cand_lon]
+        dev = lon.deviation[cand_lon]
+        c_lat_jerk, c_lon_jerk = sp.k_j * J_d, sp.k_j * J_s
+        c_time = sp.k_t * T
+        c_off = sp.k_d * cand_d**2
+        c_dist = np.where(vk, 0.0, sp.k_s * dev)
+        c_speed = np.where(vk, sp.k_v * dev, 0.0)
+        mean_speed = (s[:, -1] - s[:, 0]) / t[-1]
+        c_prog = np.where(vk, 0.0, sp.k_p * np.maximum(v_target - mean_speed, 0.0) ** 2)
+        C_d = c_lat_jerk + c_time + c_off
+        C_lon = c_lon_jerk + c_time + c_dist + c_speed + c_prog
+        total = sp.k_lat * C_d + sp.k_lon * C_lon + risk
+        # Stats.
+        self.stats.feasible = int(np.count_nonzero(feasible))
+        self.stats.collision_free = int(np.count_nonzero(valid))
+        rejected = {r: int(np.count_nonzero(m)) for r, m in rej.items() if np.any(m)}
+        if tr.count:
+            for oi in np.unique(tr.obstacle[tr.hard]):
+                cnt = int(np.count_nonzero(hits[:, tr.hard & (tr.obstacle == oi)].any(axis=1)))
+                if cnt:
+                    rejected[f"collision:{tr.ids[int(oi)]}"] = cnt
+        self.stats.rejected = rejected
+        candidates = None
+        if req.options.return_candidates:
+            candidates = self._candidate_infos(cand_mode, T, cand_d, x, y, v, total, valid, rej)
+        if not np.any(valid):
+            reply = self._fallback()
+            reply.candidates = candidates
+            return reply
+        self._mark("selection")
+        i = int(np.flatnonzero(valid)[np.argmin(total[valid])])
+        traj = Trajectory(
+            t=t.tolist(),
+            x=x[i].tolist(),
+            y=y[i].tolist(),
+            yaw=yaw[i].tolist(),
+            v=v[i].tolist(),
+            a=a[i].tolist(),
+            kappa=kappa[i].tolist(),
+            stamp=req.stamp,
+            stitched=self.stats.stitched,
+        )
+        cost = {
+            "total": float(total[i]),
+            "lateral": float(C_d[i]),
+            "longitudinal": float(C_lon[i]),
+            "lat_jerk": float(c_lat_jerk[i]),
+            "lon_jerk": float(c_lon_jerk[i]),
+            "time": float(2 * c_time[i]),
+            "lat_offset": float(c_off[i]),
+            "distance_deviation": float(c_dist[i]),
+            "speed_deviation": float(c_speed[i]),
+            "progress": float(c_prog[i]),
+            "collision_risk": float(risk[i]),
+        }
+        return PlanReply(
+            request_id=req.request_id,
+            stamp=req.stamp,
+            status="ok",
+            mode=str(cand_mode[i]),
+            trajectory=traj,
+            cost=cost,
+            stats=self.stats,
+            candidates=candidates,
+        )
+
+    def _lateral_low_speed(self, cand_d, s, sd, sdd, sddd, T):
+        """Low-speed lateral motion d(s) (Werling): quintic in arc length over the distance travelled."""
+        st = self.st
+        one_kd = 1.0 - float(self.ref.sample(st.s)[3]) * st.d
+        dtheta = float(self.start_cart.yaw) - float(self.ref.sample(st.s)[2])
+        d_s0 = one_kd * np.tan(np.clip(dtheta, -1.2, 1.2))
+        idx_T = np.clip(np.round(T / self.dt).astype(int), 0, self.K - 1)
+        S = s[np.arange(s.shape[0]), idx_T] - st.s
+        S_eff = np.maximum(S, 0.5)
+        c = poly.quintic(st.d, d_s0, 0.0, cand_d, 0.0, 0.0, S_eff)
+        sigma = np.clip(s - st.s, 0.0, None)
+        d, d1, d2, d3 = _eval_per_row(c, S_eff, sigma)
+        dd = d1 * sd
+        ddd = d2 * sd**2 + d1 * sdd
+        dddd = d3 * sd**3 + 3.0 * d2 * sd * sdd + d1 * sddd
+        J_d = np.sum(dddd[:, :-1] ** 2, axis=1) * self.dt
+        return d, dd, ddd, dddd, J_d
+
+    def _fill_standstill_yaw(self, yaw, v):
+        """At standstill keep the last heading of motion (the ego's own heading before any motion)."""
+        still = v <= 1e-6
+        if not np.any(still):
+            return yaw
+        yaw = yaw.copy()
+        yaw[:, 0] = np.where(still[:, 0], float(self.start_cart.yaw), yaw[:, 0])
+        idx = np.where(~still, np.arange(yaw.shape[1])[None, :], 0)
+        idx[:, 0] = 0
+        idx = np.maximum.accumulate(idx, axis=1)
+        return np.take_along_axis(yaw, idx, axis=1)
+
+    def _off_road(self, s, d, cos_rel, sin_rel):
+        """Any vehicle edge outside the road bounds (and not already so at t = 0)."""
+        road = self.req.road
+        ext = np.abs(0.5 * self.ego_len * sin_rel) + np.abs(0.5 * self.ego_wid * cos_rel)
+        left = road.left if not isinstance(road.left, list) else self.ref.interpolate_per_point(road.left, s)
+        right = road.right if not isinstance(road.right, list) else self.ref.interpolate_per_point(road.right, s)
+        over_l = d + ext - left
+        over_r = right - (d - ext)
+        tol_l = np.maximum(over_l[:, :1], 0.0) + 1e-3
+        tol_r = np.maximum(over_r[:, :1], 0.0) + 1e-3
+        return np.any((over_l > tol_l) | (over_r > tol_r), axis=1)
+
+    def _lead_gap(self, s, d, sd):
+        """Bumper gap to any same-direction obstacle ahead in the candidate's corridor >= D0 + tau s'.
+
+        Where the gap already starts below that (a cut-in, a slower lead), it may shrink by at most
+        `gap_tolerance` below its initial value: the candidate must open it, not close it further.
+        """
+        tr, sp, N = self.tracks, self.sp, s.shape[0]
+        out = np.zeros(N, dtype=bool)
+        if tr.count == 0:
+            return out
+        st = self.st
+        m = self._best_tracks()
+        m = m[self.track_along[m] & (tr.kind[m] != "pedestrian") & (self.track_s[m, 0] >= st.s)]
+        if m.size == 0:
+            return out
+        f32 = np.float32
+        so, do = self.track_s[m], self.track_d[m]  # (L, K)
+        half = (0.5 * (self.ego_wid + tr.width[m]) + self.p.corridor_margin).astype(f32)[:, None, None]
+        front = (s + 0.5 * self.ego_len).astype(f32)
+        need = (sp.D0 + sp.tau * sd).astype(f32)
+        gap = (so - 0.5 * tr.length[m][:, None]).astype(f32)[:, None, :] - front[None]  # (L, N, K)
+        limit = np.minimum(need[None], gap[:, :1, :1] - f32(self.p.gap_tolerance))
+        beside = np.abs(d.astype(f32)[None] - do.astype(f32)[:, None, :]) < half
+        behind = gap > (-0.5 * tr.length[m]).astype(f32)[:, None, None]
+        out = (beside & behind & (gap < limit)).any(axis=2).any(axis=0)
+        return out
+
+    def _candidate_infos(self, cand_mode, T, cand_d, x, y, v, total, valid, rej):
+        reasons = np.full(total.size, None, dtype=object)
+        for r in ("collision", *REASON_ORDER[::-1]):
+            reasons[rej[r]] = r
+        return [
+            CandidateInfo(
+                mode=str(cand_mode[i]),
+                T=float(T[i]),
+                d=float(cand_d[i]),
+                x=x[i].tolist(),
+                y=y[i].tolist(),
+                v=v[i].tolist(),
+                cost=float(total[i]),
+                feasible=bool(valid[i]),
+                reason=reasons[i],
+            )
+            for i in range(total.size)
+        ]
+
+    # ------------------------------------------------------------------ fallback
+    def _fallback(self) -> PlanReply:
+        """Brake along the current path curvature: comfortable, or emergency if that still collides."""
+        req, p, sp, t = self.req, self.p, self.sp, self.t
+        c = self.start_cart
+        chosen = None
+        for decel, jerk in ((sp.a_brake_comfort, sp.j_max), (p.a_emergency, p.j_emergency)):
+            traj = _braking_rollout(c, t, decel, jerk)
+            hits = collision_check(
+                traj[0][None],
+                traj[1][None],
+                traj[2][None],
+                self.ego_offsets,
+                self.ego_radius,
+                self.tracks,
+                p.collision_margin,
+            )
+            chosen = traj
+            if not (self.tracks.count and np.any(hits[0, self.tracks.hard])):
+                break
+        x, y, yaw, v, a, kappa = chosen
+        trajectory = Trajectory(
+            t=t.tolist(),
+            x=x.tolist(),
+            y=y.tolist(),
+            yaw=yaw.tolist(),
+            v=v.tolist(),
+            a=a.tolist(),
+            kappa=kappa.tolist(),
+            stamp=req.stamp,
+            stitched=self.stats.stitched,
+        )
+        return PlanReply(
+            request_id=req.request_id,
+            stamp=req.stamp,
+            status="fallback",
+            mode="emergency_stop",
+            trajectory=trajectory,
+            cost={},
+            stats=self.stats,
+        )
+
+
+def _eval_per_row(c: np.ndarray, S: np.ndarray, sigma: np.ndarray):
+    """Evaluate polynomials c (N, 6) at per-row arguments sigma (N, K), held constant past S."""
+    u = np.minimum(sigma, S[:, None])
+    past = sigma > S[:, None]
+    c0, c1, c2, c3, c4, c5 = (c[:, k, None] for k in range(6))
+    pos = c0 + u * (c1 + u * (c2 + u * (c3 + u * (c4 + u * c5))))
+    d1 = c1 + u * (2 * c2 + u * (3 * c3 + u * (4 * c4 + u * 5 * c5)))
+    d2 = 2 * c2 + u * (6 * c3 + u * (12 * c4 + u * 20 * c5))
+    d3 = 6 * c3 + u * (24 * c4 + u * 60 * c5)
+    return pos, np.where(past, 0.0, d1), np.where(past, 0.0, d2), np.where(past, 0.0, d3)
+
+
+def _braking_rollout(c: CartesianState, t: np.ndarray, decel: float, jerk: float):
+    """Jerk-limited braking to standstill keeping the current curvature: (x, y, yaw, v, a, kappa)."""
+    sub = 10
+    tf = np.linspace(0.0, t[-1], (t.size - 1) * sub + 1)
+    h = tf[1] - tf[0]
+    a0 = min(float(c.a), 0.0)
+    acc = np.maximum(a0 - jerk * tf, -decel)
+    v = np.maximum(float(c.v) + np.concatenate([[0.0], np.cumsum(0.5 * (acc[1:] + acc[:-1]) * h)]), 0.0)
+    acc = np.where(v > 0.0, acc, 0.0)
+    dist = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * h)])
+    k = float(c.kappa)
+    yaw = float(c.yaw) + k * dist
+    if abs(k) > 1e-9:
+        x = float(c.x) + (np.sin(yaw) - np.sin(float(c.yaw))) / k
+        y = float(c.y) - (np.cos(yaw) - np.cos(float(c.yaw))) / k
+    else:
+        x = float(c.x) + dist * np.cos(yaw)
+        y = float(c.y) + dist * np.sin(yaw)
+    sel = slice(None, None, sub)
+    return x[sel], y[sel], yaw[sel], v[sel], acc[sel], np.full(t.size, k)
+
+
+__all__ = ["Planner", "Tracks"]

@@ -1,0 +1,297 @@
+"""Reference line and Frenet frame: spline through a polyline, arc length, heading, curvature,
+and Cartesian <-> Frenet conversion of full motion states.
+
+The polyline is interpolated by a cubic spline in chord length, re-parameterised by true arc
+length s (numerical integration), and tabulated every `step` metres for the vectorised hot path
+(O(1) lookup by index). Conversions follow Werling et al. (ICRA 2010) / the Frenet kinematics:
+
+    p(s, d)   = r(s) + d n(s)                         (position)
+    dp/dt     = s' (1 - k d) t + d' n                 (velocity; ' = time derivative here)
+    d2p/dt2   = [s''(1 - k d) - s'(k_s s' d + 2 k d')] t + [d'' + k s'^2 (1 - k d)] n
+
+with t, n the unit tangent and left normal of the reference line, k its curvature and
+k_s = dk/ds. Beyond both ends the line is extended straight along its end headings.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.spatial import cKDTree
+
+
+class ReferencePathError(ValueError):
+    """The polyline cannot define a reference line (too short, duplicate points, ...)."""
+
+
+@dataclass(frozen=True)
+class FrenetState:
+    """Frenet state of a point moving in time: s, s', s'' (m, m/s, m/s^2); d, d', d'' (m, m/s, m/s^2).
+
+    Time derivatives. The arc-length derivatives used by some texts are d_prime = d'/s' and
+    d_pprime = (d'' - d_prime s'') / s'^2 (see `lateral_arc_derivatives`).
+    """
+
+    s: np.ndarray | float
+    s_dot: np.ndarray | float
+    s_ddot: np.ndarray | float
+    d: np.ndarray | float
+    d_dot: np.ndarray | float
+    d_ddot: np.ndarray | float
+
+
+@dataclass(frozen=True)
+class CartesianState:
+    """Cartesian state: position (m), heading (rad), speed (m/s), tangential accel (m/s^2), curvature (1/m)."""
+
+    x: np.ndarray | float
+    y: np.ndarray | float
+    yaw: np.ndarray | float
+    v: np.ndarray | float
+    a: np.ndarray | float
+    kappa: np.ndarray | float
+
+
+def lateral_arc_derivatives(s_dot, s_ddot, d_dot, d_ddot):
+    """d_s = dd/ds and d_ss = d2d/ds2 from time derivatives (undefined at s' = 0)."""
+    d_s = d_dot / s_dot
+    d_ss = (d_ddot - d_s * s_ddot) / s_dot**2
+    return d_s, d_ss
+
+
+class ReferenceLine:
+    """A smooth reference line through a polyline, with a dense arc-length table."""
+
+    def __init__(self, x, y, *, step: float = 0.1, extension: float = 200.0, min_spacing: float = 1e-3):
+        x = np.asarray(x, dtype=float)
+        y = np.asarray(y, dtype=float)
+        if x.ndim != 1 or y.ndim != 1 or x.shape != y.shape:
+            raise ReferencePathError("reference_path: x and y must be 1-D arrays of equal length")
+        if x.size < 2:
+            raise ReferencePathError(f"reference_path: needs at least 2 points, got {x.size}")
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+            raise ReferencePathError("reference_path: contains NaN or inf")
+        seg = np.hypot(np.diff(x), np.diff(y))
+        bad = np.flatnonzero(seg < min_spacing)
+        if bad.size:
+            raise ReferencePathError(
+                f"reference_path: points {bad[0]} and {bad[0] + 1} coincide (spacing < {min_spacing} m)"
+            )
+        u = np.concatenate([[0.0], np.cumsum(seg)])
+        sx = CubicSpline(u, x, bc_type="natural" if x.size > 2 else "not-a-knot")
+        sy = CubicSpline(u, y, bc_type="natural" if x.size > 2 else "not-a-knot")
+        # Arc length of the spline by dense trapezoidal integration of |r'(u)|; s <-> u by
+        # interpolation of that table (u is within 1e-3 of s, so the map is smooth and near identity).
+        n_fine = max(int(u[-1] / 0.05) + 2, 16)
+        uf = np.linspace(0.0, u[-1], n_fine)
+        speed = np.hypot(sx(uf, 1), sy(uf, 1))
+        sf = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(uf))])
+        self.length = float(sf[-1])
+        self.input_s = np.interp(u, uf, sf)
+        """Arc length of each input polyline point (the spline passes through them)."""
+        self._x, self._y, self._sf, self._uf = sx, sy, sf, uf
+        self.step = float(step)
+        self.extension = float(extension)
+        self._tree = None
+        self._tabulate()
+
+    # ----------------------------------------------------------------- exact spline
+    def _spline_eval(self, s):
+        """x, y, heading, curvature, dcurvature/ds of the spline at s within [0, length].
+
+        Derivatives are taken in the chord parameter u; curvature is parameter-invariant and
+        dkappa/ds = (dkappa/du) / |r'(u)|.
+        """
+        s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+        u = np.interp(s, self._sf, self._uf)
+        x, y = self._x(u), self._y(u)
+        dx, dy = self._x(u, 1), self._y(u, 1)
+        ddx, ddy = self._x(u, 2), self._y(u, 2)
+        dddx, dddy = self._x(u, 3), self._y(u, 3)
+        q = dx * dx + dy * dy
+        num = dx * ddy - dy * ddx
+        kappa = num / q**1.5
+        dnum = dx * dddy - dy * dddx
+        dq = 2.0 * (dx * ddx + dy * ddy)
+        dkappa = (dnum * q - 1.5 * num * dq) / q**2.5 / np.sqrt(q)
+        return x, y, np.arctan2(dy, dx), kappa, dkappa
+
+    def _tabulate(self):
+        """Dense table from -extension to length + extension; straight beyond the ends."""
+        n_in = int(np.ceil(self.length / self.step)) + 1
+        s_in = np.linspace(0.0, self.length, n_in)
+        self.step = float(s_in[1] - s_in[0]) if n_in > 1 else self.step
+        n_ext = int(np.ceil(self.extension / self.step))
+        s_pre = -self.step * np.arange(n_ext, 0, -1)
+        s_post = self.length + self.step * np.arange(1, n_ext + 1)
+        x, y, h, k, dk = self._spline_eval(s_in)
+        h = np.unwrap(h)
+        h0, h1 = h[0], h[-1]
+        xs = np.concatenate([x[0] + s_pre * np.cos(h0), x, x[-1] + (s_post - self.length) * np.cos(h1)])
+        ys = np.concatenate([y[0] + s_pre * np.sin(h0), y, y[-1] + (s_post - self.length) * np.sin(h1)])
+        zeros = np.zeros(n_ext)
+        self.table_s = np.concatenate([s_pre, s_in, s_post])
+        self.table_x = xs
+        self.table_y = ys
+        self.table_heading = np.concatenate([zeros + h0, h, zeros + h1])
+        self.table_kappa = np.concatenate([zeros, k, zeros])
+        self.table_dkappa = np.concatenate([zeros, dk, zeros])
+        self._s0 = float(self.table_s[0])
+        self._cols = (
+            self.table_x,
+            self.table_y,
+            self.table_heading,
+            np.cos(self.table_heading),
+            np.sin(self.table_heading),
+            self.table_kappa,
+            self.table_dkappa,
+        )
+        self._slopes = tuple(np.append(np.diff(c), 0.0) for c in self._cols)
+        self._n_last = self.table_s.size - 2
+
+    # ----------------------------------------------------------------- fast lookup
+    def sample(self, s):
+        """Reference point at arc length s (vectorised): x, y, heading, kappa, dkappa.
+
+        Linear interpolation of the dense table (the hot path); straight lines beyond the ends.
+        """
+        x, y, h, _, _, k, dk = self.sample_frame(s)
+        return x, y, h, k, dk
+
+    def sample_frame(self, s):
+        """As `sample`, plus cos and sin of the heading (interpolated, so no trigonometry per point)."""
+        s = np.asarray(s, dtype=float)
+        f = (s - self._s0) * (1.0 / self.step)
+        i = f.astype(np.intp)
+        np.clip(i, 0, self._n_last, out=i)
+        w = f - i
+        return tuple(np.take(c, i) + w * np.take(dc, i) for c, dc in zip(self._cols, self._slopes, strict=True))
+
+    def exact(self, s):
+        """Reference point from the spline itself (inside) or the straight extensions (outside)."""
+        s = np.asarray(s, dtype=float)
+        x, y, h, k, dk = self._spline_eval(s)
+        before, after = s < 0.0, s > self.length
+        if np.any(before) or np.any(after):
+            x0, y0, h0, _, _ = self._spline_eval(0.0)
+            x1, y1, h1, _, _ = self._spline_eval(self.length)
+            x = np.where(before, x0 + s * np.cos(h0), np.where(after, x1 + (s - self.length) * np.cos(h1), x))
+            y = np.where(before, y0 + s * np.sin(h0), np.where(after, y1 + (s - self.length) * np.sin(h1), y))
+            h = np.where(before, h0, np.where(after, h1, h))
+            k = np.where(before | after, 0.0, k)
+            dk = np.where(before | after, 0.0, dk)
+        return x, y, h, k, dk
+
+    # ----------------------------------------------------------------- projection
+    def project(self, x, y, *, exact: bool = True, s_hint=None, window: float | None = None):
+        """Arc length s and signed lateral offset d (left > 0) of points (vectorised).
+
+        The nearest table vertex (k-d tree; among the 8 nearest, the first within `s_hint` +-
+        `window` when given, for paths that come back near themselves), then Newton iterations on
+        (p - r(s)) . t(s) = 0 against the exact line (or the table when `exact` is False).
+        """
+        px = np.atleast_1d(np.asarray(x, dtype=float)).ravel()
+        py = np.atleast_1d(np.asarray(y, dtype=float)).ravel()
+        pts = np.column_stack([px, py])
+        if px.size <= 8 and s_hint is None:  # a few points: brute force beats building a tree
+            d2 = (px[:, None] - self.table_x[None, :]) ** 2 + (py[:, None] - self.table_y[None, :]) ** 2
+            s = self.table_s[np.argmin(d2, axis=1)]
+        elif s_hint is not None and window is not None:
+            if self._tree is None:
+                self._tree = cKDTree(np.column_stack([self.table_x, self.table_y]))
+            dist, idx = self._tree.query(pts, k=min(8, self.table_s.size))
+            outside = np.abs(self.table_s[idx] - float(s_hint)) > window
+            dist = np.where(outside, np.inf, dist)
+            pick = np.argmin(dist, axis=1)
+            pick = np.where(np.isinf(dist[np.arange(pick.size), pick]), 0, pick)
+            s = self.table_s[idx[np.arange(pick.size), pick]]
+        else:
+            if self._tree is None:
+                self._tree = cKDTree(np.column_stack([self.table_x, self.table_y]))
+            _, idx = self._tree.query(pts)
+            s = self.table_s[idx]
+        evaluate = self.exact if exact else self.sample
+        for _ in range(6 if exact else 3):
+            rx, ry, h, k, _ = evaluate(s)
+            ex, ey = px - rx, py - ry
+            c, sn = np.cos(h), np.sin(h)
+            along = ex * c + ey * sn
+            lat = -ex * sn + ey * c
+            denom = 1.0 - k * lat
+            denom = np.where(np.abs(denom) < 0.05, np.sign(denom + 1e-12) * 0.05, denom)
+            ds = np.clip(along / denom, -2.0, 2.0)
+            s = s + ds
+            if np.max(np.abs(ds)) < 1e-12:
+                break
+        rx, ry, h, _, _ = evaluate(s)
+        d = -(px - rx) * np.sin(h) + (py - ry) * np.cos(h)
+        return s, d
+
+    # ----------------------------------------------------------------- conversions
+    def to_cartesian(self, fs: FrenetState, *, exact: bool = False, ref=None) -> CartesianState:
+        """Frenet state -> Cartesian state (vectorised over any shape); `ref` = precomputed sample_frame(s).
+
+        The result also carries `cos_rel`, `sin_rel`: cos and sin of the heading relative to the line.
+        """
+        s = np.asarray(fs.s, dtype=float)
+        if ref is None:
+            if exact:
+                rx, ry, rh, rk, rdk = self.exact(s)
+                cos_h, sin_h = np.cos(rh), np.sin(rh)
+            else:
+                rx, ry, rh, cos_h, sin_h, rk, rdk = self.sample_frame(s)
+        else:
+            rx, ry, rh, cos_h, sin_h, rk, rdk = ref
+        d, sd, sdd, dd, ddd = fs.d, fs.s_dot, fs.s_ddot, fs.d_dot, fs.d_ddot
+        x = rx - d * sin_h
+        y = ry + d * cos_h
+        one_kd = 1.0 - rk * d
+        vt = sd * one_kd  # velocity along the reference tangent
+        vn = dd  # velocity along the normal
+        at = sdd * one_kd - sd * (rdk * sd * d + 2.0 * rk * dd)
+        an = ddd + rk * sd * sd * one_kd
+        v = np.sqrt(vt * vt + vn * vn)
+        moving = v > 1e-6
+        v_safe = np.where(moving, v, 1.0)
+        # Heading is the direction of motion; at standstill the direction it starts to move in,
+        # else the line's (callers with a known heading fill standstill samples themselves).
+        rel = np.where(moving, np.arctan2(vn, vt), np.where(at > 1e-9, np.arctan2(an, at), 0.0))
+        yaw = rh + rel
+        a = np.where(moving, (vt * at + vn * an) / v_safe, at)
+        kappa = np.where(moving, (vt * an - vn * at) / v_safe**3, rk / np.where(np.abs(one_kd) > 1e-9, one_kd, 1.0))
+        out = CartesianState(x=x, y=y, yaw=yaw, v=v, a=a, kappa=kappa)
+        object.__setattr__(out, "cos_rel", np.where(moving, vt / v_safe, 1.0))
+        object.__setattr__(out, "sin_rel", np.where(moving, vn / v_safe, 0.0))
+        return out
+
+    def to_frenet(self, cs: CartesianState, *, s_hint=None, window: float | None = None) -> FrenetState:
+        """Cartesian state -> Frenet state (time derivatives). Valid where 1 - k d > 0."""
+        s, d = self.project(cs.x, cs.y, s_hint=s_hint, window=window)
+        _, _, rh, rk, rdk = self.exact(s)
+        dtheta = np.asarray(cs.yaw, dtype=float) - rh
+        v, a, k = (np.asarray(q, dtype=float) for q in (cs.v, cs.a, cs.kappa))
+        one_kd = 1.0 - rk * d
+        c, sn = np.cos(dtheta), np.sin(dtheta)
+        vt, vn = v * c, v * sn
+        acc_t = a * c - v * v * k * sn
+        acc_n = a * sn + v * v * k * c
+        s_dot = vt / one_kd
+        d_dot = vn
+        d_ddot = acc_n - rk * s_dot * s_dot * one_kd
+        s_ddot = (acc_t + s_dot * (rdk * s_dot * d + 2.0 * rk * d_dot)) / one_kd
+        squeeze = np.ndim(cs.x) == 0
+        if squeeze:
+            s, d, s_dot, s_ddot, d_dot, d_ddot = (float(np.ravel(q)[0]) for q in (s, d, s_dot, s_ddot, d_dot, d_ddot))
+        return FrenetState(s=s, s_dot=s_dot, s_ddot=s_ddot, d=d, d_dot=d_dot, d_ddot=d_ddot)
+
+    def curvature_ahead(self, s_from: float, s_to: float) -> float:
+        """Largest |curvature| of the line over [s_from, s_to] (1/m)."""
+        lo = np.searchsorted(self.table_s, s_from)
+        hi = max(np.searchsorted(self.table_s, s_to), lo + 1)
+        return float(np.max(np.abs(self.table_kappa[lo:hi]))) if hi > lo else 0.0
+
+    def interpolate_per_point(self, values, s):
+        """Per-input-point values (e.g. road bounds) interpolated at arc lengths s."""
+        return np.interp(s, self.input_s, values)
