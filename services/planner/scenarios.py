@@ -8,6 +8,7 @@ left, one oncoming beyond it).
 
 from __future__ import annotations
 
+import msgspec
 import numpy as np
 
 from schemas.planner import EgoState, Obstacle, PlanOptions, PlanRequest, Polyline, RoadBounds, StopPoint
@@ -113,3 +114,39 @@ def straight_request(
         desired_speed=desired_speed,
         **kw,
     )
+
+
+def advance_obstacles(obstacles: list[Obstacle], dt: float) -> list[Obstacle]:
+    """Move every obstacle dt seconds at constant velocity (static ones stay)."""
+    out = []
+    for ob in obstacles:
+        v = 0.0 if ob.kind == "static" else ob.v
+        out.append(msgspec.structs.replace(ob, x=ob.x + v * np.cos(ob.yaw) * dt, y=ob.y + v * np.sin(ob.yaw) * dt))
+    return out
+
+
+def rollout(planner, request: PlanRequest, steps: int, dt: float = 0.1):
+    """Planner-only closed loop: replan every dt, the ego follows the plan perfectly.
+
+    Returns the list of (request, reply) pairs. Obstacles move at constant velocity; the ego's
+    next state is the chosen trajectory's sample at dt (the previous plan is sent for stitching).
+    """
+    history = []
+    req = request
+    for i in range(steps):
+        reply = planner.plan(req)
+        history.append((req, reply))
+        tr = reply.trajectory
+        j = round(dt / (tr.t[1] - tr.t[0]))
+        ego = msgspec.structs.replace(
+            req.ego, x=tr.x[j], y=tr.y[j], yaw=tr.yaw[j], v=max(tr.v[j], 0.0), a=tr.a[j], kappa=tr.kappa[j]
+        )
+        req = msgspec.structs.replace(
+            req,
+            request_id=f"{request.request_id}-{i + 1}",
+            stamp=req.stamp + dt,
+            ego=ego,
+            obstacles=advance_obstacles(req.obstacles, dt),
+            previous_trajectory=tr,
+        )
+    return history

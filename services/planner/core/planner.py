@@ -22,7 +22,7 @@ from services.planner.core.collision import check as collision_check
 from services.planner.core.collision import disk_model
 from services.planner.core.obstacles import Tracks, build_tracks
 from services.planner.core.params import PlannerParams, StyleParams, style_params
-from services.planner.core.reference_line import CartesianState, FrenetState, ReferenceLine
+from services.planner.core.reference_line import STANDSTILL_SPEED, CartesianState, FrenetState, ReferenceLine
 
 REASON_ORDER = (
     "stop_point",
@@ -356,7 +356,7 @@ class _Context:
         self._mark("constraints")
         # Collision.
         _, _, _, cos_h, sin_h, _, _ = ref_pts
-        moving_xy = v > 1e-6
+        moving_xy = v > STANDSTILL_SPEED
         ego_cos = np.where(moving_xy, cos_h * cart.cos_rel - sin_h * cart.sin_rel, np.cos(yaw))
         ego_sin = np.where(moving_xy, sin_h * cart.cos_rel + cos_h * cart.sin_rel, np.sin(yaw))
         hits = collision_check(
@@ -455,7 +455,7 @@ class _Context:
 
     def _fill_standstill_yaw(self, yaw, v):
         """At standstill keep the last heading of motion (the ego's own heading before any motion)."""
-        still = v <= 1e-6
+        still = v <= STANDSTILL_SPEED
         if not np.any(still):
             return yaw
         yaw = yaw.copy()
@@ -480,8 +480,9 @@ class _Context:
     def _lead_gap(self, s, d, sd):
         """Bumper gap to any same-direction obstacle ahead in the candidate's corridor >= D0 + tau s'.
 
-        Where the gap already starts below that (a cut-in, a slower lead), it may shrink by at most
-        `gap_tolerance` below its initial value: the candidate must open it, not close it further.
+        The rule binds candidates that end the horizon still in the obstacle's corridor (those that
+        follow it); candidates that leave the corridor to pass are left to the collision check. The
+        gap may dip at most `gap_tolerance` below the rule (or below its initial value, after a cut-in).
         """
         tr, sp, N = self.tracks, self.sp, s.shape[0]
         out = np.zeros(N, dtype=bool)
@@ -498,10 +499,11 @@ class _Context:
         front = (s + 0.5 * self.ego_len).astype(f32)
         need = (sp.D0 + sp.tau * sd).astype(f32)
         gap = (so - 0.5 * tr.length[m][:, None]).astype(f32)[:, None, :] - front[None]  # (L, N, K)
-        limit = np.minimum(need[None], gap[:, :1, :1] - f32(self.p.gap_tolerance))
+        limit = np.minimum(need[None], gap[:, :1, :1]) - f32(self.p.gap_tolerance)
         beside = np.abs(d.astype(f32)[None] - do.astype(f32)[:, None, :]) < half
         behind = gap > (-0.5 * tr.length[m]).astype(f32)[:, None, None]
-        out = (beside & behind & (gap < limit)).any(axis=2).any(axis=0)
+        stays = beside[:, :, -1:]  # still in the lead's corridor at the horizon: following, not passing
+        out = (beside & behind & stays & (gap < limit)).any(axis=2).any(axis=0)
         return out
 
     def _candidate_infos(self, cand_mode, T, cand_d, x, y, v, total, valid, rej):

@@ -21,6 +21,9 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.spatial import cKDTree
 
+STANDSTILL_SPEED = 0.01
+"""Below this speed (m/s) a sample counts as standing still: its heading is not the direction of motion."""
+
 
 class ReferencePathError(ValueError):
     """The polyline cannot define a reference line (too short, duplicate points, ...)."""
@@ -164,8 +167,7 @@ class ReferenceLine:
         """As `sample`, plus cos and sin of the heading (interpolated, so no trigonometry per point)."""
         s = np.asarray(s, dtype=float)
         f = (s - self._s0) * (1.0 / self.step)
-        i = f.astype(np.intp)
-        np.clip(i, 0, self._n_last, out=i)
+        i = np.clip(f.astype(np.intp), 0, self._n_last)
         w = f - i
         return tuple(np.take(c, i) + w * np.take(dc, i) for c, dc in zip(self._cols, self._slopes, strict=True))
 
@@ -253,7 +255,7 @@ class ReferenceLine:
         at = sdd * one_kd - sd * (rdk * sd * d + 2.0 * rk * dd)
         an = ddd + rk * sd * sd * one_kd
         v = np.sqrt(vt * vt + vn * vn)
-        moving = v > 1e-6
+        moving = v > STANDSTILL_SPEED
         v_safe = np.where(moving, v, 1.0)
         # Heading is the direction of motion; at standstill the direction it starts to move in,
         # else the line's (callers with a known heading fill standstill samples themselves).
