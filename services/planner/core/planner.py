@@ -311,62 +311,32 @@ class _Context:
         )
         if N == 0:
             return self._fallback()
-        # Longitudinal profiles (P, K) -> candidates (N, K).
+        # Longitudinal and lateral profiles, once per distinct polynomial.
         ls, lv, la, lj = poly.evaluate(lon.coef, lon.T, t)
-        s, sd, sdd, sddd = ls[cand_lon], lv[cand_lon], la[cand_lon], lj[cand_lon]
         J_s = poly.jerk_integral(lon.coef, lon.T)[cand_lon]
-        # Lateral.
-        if self.low_speed:
-            d, dd, ddd, dddd, J_d = self._lateral_low_speed(cand_d, s, sd, sdd, sddd, T)
-        else:
+        lat = None
+        if not self.low_speed:
             key = np.round(np.stack([cand_d, T], axis=1), 9)
             uniq, inv = np.unique(key, axis=0, return_inverse=True)
             inv = inv.ravel()
             c = poly.quintic(st.d, st.d_dot, st.d_ddot, uniq[:, 0], 0.0, 0.0, uniq[:, 1])
-            pd, pv_, pa, pj = poly.evaluate(c, uniq[:, 1], t)
-            d, dd, ddd, dddd = pd[inv], pv_[inv], pa[inv], pj[inv]
+            lat = (*poly.evaluate(c, uniq[:, 1], t), inv)
             J_d = poly.jerk_integral(c, uniq[:, 1])[inv]
-        ref_pts = self.ref.sample_frame(s)
-        cart = self.ref.to_cartesian(FrenetState(s=s, s_dot=sd, s_ddot=sdd, d=d, d_dot=dd, d_ddot=ddd), ref=ref_pts)
-        x, y, v, a, kappa = cart.x, cart.y, cart.v, cart.a, cart.kappa
-        yaw = self._fill_standstill_yaw(cart.yaw, v)
-        self._mark("trajectories")
-        # Constraints.
-        rej = {}
-        rej["lon_jerk"] = np.any(np.abs(sddd) > sp.j_max + 1e-9, axis=1)
-        rej["lat_jerk"] = np.any(np.abs(dddd) > sp.j_max + 1e-9, axis=1)
-        a_lim = max(sp.a_max, abs(float(self.start_cart.a)) + 1e-6)
-        rej["accel"] = np.any(np.abs(a) > a_lim, axis=1)
-        rej["reversing"] = np.any(sd < -0.01, axis=1)
-        rej["speed"] = np.any(v > p.v_max + 1e-6, axis=1)
-        moving = v > 0.05
-        k0 = abs(float(self.start_cart.kappa))
-        rej["curvature"] = np.any(moving & (np.abs(kappa) > max(p.kappa_max, k0 + 1e-6)), axis=1)
-        lat_acc = v * v * np.abs(kappa)
-        lat0 = float(self.start_cart.v) ** 2 * k0
-        rej["lat_accel"] = np.any(moving & (lat_acc > max(sp.a_lat_max, lat0 + 1e-6)), axis=1)
-        rej["off_road"] = self._off_road(s, d, cart.cos_rel, cart.sin_rel)
-        front = s + 0.5 * self.ego_len
-        if stop_s is not None:
-            rej["stop_point"] = np.any(front > stop_s + 0.05, axis=1)
-        else:
-            rej["stop_point"] = np.zeros(N, dtype=bool)
-        rej["lead_gap"] = self._lead_gap(s, d, sd)
-        feasible = ~np.logical_or.reduce([rej[r] for r in REASON_ORDER])
-        self._mark("constraints")
-        # Collision.
-        _, _, _, cos_h, sin_h, _, _ = ref_pts
-        moving_xy = v > STANDSTILL_SPEED
-        ego_cos = np.where(moving_xy, cos_h * cart.cos_rel - sin_h * cart.sin_rel, np.cos(yaw))
-        ego_sin = np.where(moving_xy, sin_h * cart.cos_rel + cos_h * cart.sin_rel, np.sin(yaw))
-        hits = collision_check(
-            x, y, yaw, self.ego_offsets, self.ego_radius, self.tracks, p.collision_margin, ego_cos, ego_sin
-        )
+        self._mark("profiles")
+        # Every candidate x step at once: trajectories, constraint masks, collisions.
+        r = self._evaluate_all(np.arange(N), cand_lon, cand_d, T, (ls, lv, la, lj), lat, stop_s)
+        for k, ms in r.pop("_stage_ms").items():
+            self.stats.stage_ms[k] = self.stats.stage_ms.get(k, 0.0) + ms
+        rej = r["rej"]
+        s, x, y, yaw, v, a, kappa = (r[k] for k in ("s", "x", "y", "yaw", "v", "a", "kappa"))
+        hits = r["hits"]
+        if self.low_speed:
+            J_d = r["J_d"]
+        self._t_mark = time.perf_counter()
+        feasible = ~np.logical_or.reduce([rej[k] for k in REASON_ORDER])
         tr = self.tracks
-        hard_hit = hits[:, tr.hard].any(axis=1) if tr.count else np.zeros(N, dtype=bool)
+        hard_hit = rej["collision"]
         risk = p.k_risk * (hits[:, ~tr.hard] * tr.probability[~tr.hard]).sum(axis=1) if tr.count else np.zeros(N)
-        rej["collision"] = hard_hit
-        self._mark("collision")
         valid = feasible & ~hard_hit
         # Costs (paper eqs. 4, 9, 11) plus progress and risk.
         vk = lon.velocity_keeping[cand_lon]
@@ -381,6 +351,7 @@ class _Context:
         C_d = c_lat_jerk + c_time + c_off
         C_lon = c_lon_jerk + c_time + c_dist + c_speed + c_prog
         total = sp.k_lat * C_d + sp.k_lon * C_lon + risk
+        self._mark("costs")
         # Stats.
         self.stats.feasible = int(np.count_nonzero(feasible))
         self.stats.collision_free = int(np.count_nonzero(valid))
@@ -398,7 +369,6 @@ class _Context:
             reply = self._fallback()
             reply.candidates = candidates
             return reply
-        self._mark("selection")
         i = int(np.flatnonzero(valid)[np.argmin(total[valid])])
         traj = Trajectory(
             t=t.tolist(),
@@ -424,6 +394,7 @@ class _Context:
             "progress": float(c_prog[i]),
             "collision_risk": float(risk[i]),
         }
+        self._mark("selection")
         return PlanReply(
             request_id=req.request_id,
             stamp=req.stamp,
@@ -434,6 +405,65 @@ class _Context:
             stats=self.stats,
             candidates=candidates,
         )
+
+    def _evaluate_all(self, idx, cand_lon, cand_d, T, lon_eval, lat, stop_s) -> dict:
+        """Trajectories, constraint masks and collisions of candidates `idx` (all steps, all obstacles)."""
+        p, sp = self.p, self.sp
+        t0 = time.perf_counter()
+        ls, lv, la, lj = lon_eval
+        li = cand_lon[idx]
+        s, sd, sdd, sddd = ls[li], lv[li], la[li], lj[li]
+        out = {}
+        if lat is None:
+            d, dd, ddd, dddd, out["J_d"] = self._lateral_low_speed(cand_d[idx], s, sd, sdd, sddd, T[idx])
+        else:
+            pd, pv_, pa, pj, inv = lat
+            ii = inv[idx]
+            d, dd, ddd, dddd = pd[ii], pv_[ii], pa[ii], pj[ii]
+        ref_pts = self.ref.sample_frame(s)
+        cart = self.ref.to_cartesian(FrenetState(s=s, s_dot=sd, s_ddot=sdd, d=d, d_dot=dd, d_ddot=ddd), ref=ref_pts)
+        x, y, v, a, kappa = cart.x, cart.y, cart.v, cart.a, cart.kappa
+        yaw = self._fill_standstill_yaw(cart.yaw, v)
+        t1 = time.perf_counter()
+        n = idx.size
+        rej = {}
+        rej["lon_jerk"] = np.any(np.abs(sddd) > sp.j_max + 1e-9, axis=1)
+        rej["lat_jerk"] = np.any(np.abs(dddd) > sp.j_max + 1e-9, axis=1)
+        a_lim = max(sp.a_max, abs(float(self.start_cart.a)) + 1e-6)
+        rej["accel"] = np.any(np.abs(a) > a_lim, axis=1)
+        rej["reversing"] = np.any(sd < -0.01, axis=1)
+        rej["speed"] = np.any(v > p.v_max + 1e-6, axis=1)
+        moving = v > 0.05
+        k0 = abs(float(self.start_cart.kappa))
+        rej["curvature"] = np.any(moving & (np.abs(kappa) > max(p.kappa_max, k0 + 1e-6)), axis=1)
+        lat_acc = v * v * np.abs(kappa)
+        lat0 = float(self.start_cart.v) ** 2 * k0
+        rej["lat_accel"] = np.any(moving & (lat_acc > max(sp.a_lat_max, lat0 + 1e-6)), axis=1)
+        rej["off_road"] = self._off_road(s, d, cart.cos_rel, cart.sin_rel)
+        if stop_s is not None:
+            rej["stop_point"] = np.any(s + 0.5 * self.ego_len > stop_s + 0.05, axis=1)
+        else:
+            rej["stop_point"] = np.zeros(n, dtype=bool)
+        rej["lead_gap"] = self._lead_gap(s, d, sd)
+        t2 = time.perf_counter()
+        _, _, _, cos_h, sin_h, _, _ = ref_pts
+        moving_xy = v > STANDSTILL_SPEED
+        ego_cos = cos_h * cart.cos_rel - sin_h * cart.sin_rel
+        ego_sin = sin_h * cart.cos_rel + cos_h * cart.sin_rel
+        if not np.all(moving_xy):
+            still = ~moving_xy
+            ego_cos[still], ego_sin[still] = np.cos(yaw[still]), np.sin(yaw[still])
+        hits = collision_check(
+            x, y, yaw, self.ego_offsets, self.ego_radius, self.tracks, p.collision_margin, ego_cos, ego_sin
+        )
+        tr = self.tracks
+        rej["collision"] = hits[:, tr.hard].any(axis=1) if tr.count else np.zeros(n, dtype=bool)
+        t3 = time.perf_counter()
+        out.update(s=s, x=x, y=y, yaw=yaw, v=v, a=a, kappa=kappa, hits=hits, rej=rej)
+        out["_stage_ms"] = {
+            "trajectories": (t1 - t0) * 1e3, "constraints": (t2 - t1) * 1e3, "collision": (t3 - t2) * 1e3,
+        }
+        return out
 
     def _lateral_low_speed(self, cand_d, s, sd, sdd, sddd, T):
         """Low-speed lateral motion d(s) (Werling): quintic in arc length over the distance travelled."""

@@ -19,7 +19,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import CubicSpline
-from scipy.spatial import cKDTree
 
 STANDSTILL_SPEED = 0.01
 """Below this speed (m/s) a sample counts as standing still: its heading is not the direction of motion."""
@@ -97,7 +96,6 @@ class ReferenceLine:
         self._x, self._y, self._sf, self._uf = sx, sy, sf, uf
         self.step = float(step)
         self.extension = float(extension)
-        self._tree = None
         self._tabulate()
 
     # ----------------------------------------------------------------- exact spline
@@ -186,49 +184,51 @@ class ReferenceLine:
             dk = np.where(before | after, 0.0, dk)
         return x, y, h, k, dk
 
+    def _frame(self, s, exact: bool):
+        """x, y, cos(heading), sin(heading), kappa at s, exact or from the table."""
+        if exact:
+            x, y, h, k, _ = self.exact(s)
+            return x, y, np.cos(h), np.sin(h), k
+        x, y, _, c, sn, k, _ = self.sample_frame(s)
+        return x, y, c, sn, k
+
     # ----------------------------------------------------------------- projection
     def project(self, x, y, *, exact: bool = True, s_hint=None, window: float | None = None):
         """Arc length s and signed lateral offset d (left > 0) of points (vectorised).
 
-        The nearest table vertex (k-d tree; among the 8 nearest, the first within `s_hint` +-
-        `window` when given, for paths that come back near themselves), then Newton iterations on
-        (p - r(s)) . t(s) = 0 against the exact line (or the table when `exact` is False).
+        The nearest vertex of a 2 m subsample of the table (within `s_hint` +- `window` when given,
+        for paths that come back near themselves), then Newton iterations on (p - r(s)) . t(s) = 0
+        against the exact line (or the table when `exact` is False).
         """
         px = np.atleast_1d(np.asarray(x, dtype=float)).ravel()
         py = np.atleast_1d(np.asarray(y, dtype=float)).ravel()
-        pts = np.column_stack([px, py])
-        if px.size <= 8 and s_hint is None:  # a few points: brute force beats building a tree
-            d2 = (px[:, None] - self.table_x[None, :]) ** 2 + (py[:, None] - self.table_y[None, :]) ** 2
-            s = self.table_s[np.argmin(d2, axis=1)]
-        elif s_hint is not None and window is not None:
-            if self._tree is None:
-                self._tree = cKDTree(np.column_stack([self.table_x, self.table_y]))
-            dist, idx = self._tree.query(pts, k=min(8, self.table_s.size))
-            outside = np.abs(self.table_s[idx] - float(s_hint)) > window
-            dist = np.where(outside, np.inf, dist)
-            pick = np.argmin(dist, axis=1)
-            pick = np.where(np.isinf(dist[np.arange(pick.size), pick]), 0, pick)
-            s = self.table_s[idx[np.arange(pick.size), pick]]
-        else:
-            if self._tree is None:
-                self._tree = cKDTree(np.column_stack([self.table_x, self.table_y]))
-            _, idx = self._tree.query(pts)
-            s = self.table_s[idx]
-        evaluate = self.exact if exact else self.sample
-        for _ in range(6 if exact else 3):
-            rx, ry, h, k, _ = evaluate(s)
+        # Coarse: nearest vertex of a ~2 m subsample of the table (restricted to the window).
+        ts, tx, ty = self.table_s, self.table_x, self.table_y
+        if s_hint is not None and window is not None:
+            lo = max(int(np.searchsorted(ts, float(s_hint) - window)), 0)
+            hi = min(int(np.searchsorted(ts, float(s_hint) + window)) + 1, ts.size)
+            ts, tx, ty = ts[lo:hi], tx[lo:hi], ty[lo:hi]
+        stride = max(1, round(2.0 / self.step))
+        cs, cx, cy = ts[::stride], tx[::stride], ty[::stride]
+        s = np.empty(px.size)
+        rows = max(1, 262_144 // max(cs.size, 1))
+        for a in range(0, px.size, rows):
+            b = min(a + rows, px.size)
+            d2 = (px[a:b, None] - cx[None, :]) ** 2 + (py[a:b, None] - cy[None, :]) ** 2
+            s[a:b] = cs[np.argmin(d2, axis=1)]
+        for _ in range(10):
+            rx, ry, c, sn, k = self._frame(s, exact)
             ex, ey = px - rx, py - ry
-            c, sn = np.cos(h), np.sin(h)
             along = ex * c + ey * sn
             lat = -ex * sn + ey * c
             denom = 1.0 - k * lat
             denom = np.where(np.abs(denom) < 0.05, np.sign(denom + 1e-12) * 0.05, denom)
             ds = np.clip(along / denom, -2.0, 2.0)
             s = s + ds
-            if np.max(np.abs(ds)) < 1e-12:
+            if np.max(np.abs(ds)) < (1e-12 if exact else 1e-7):
                 break
-        rx, ry, h, _, _ = evaluate(s)
-        d = -(px - rx) * np.sin(h) + (py - ry) * np.cos(h)
+        rx, ry, c, sn, _ = self._frame(s, exact)
+        d = -(px - rx) * sn + (py - ry) * c
         return s, d
 
     # ----------------------------------------------------------------- conversions

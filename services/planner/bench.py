@@ -1,0 +1,151 @@
+"""`paas bench planner`: planning-cycle speed on the standard scene, and the Zenoh round-trip overhead.
+
+Rows: the standard scene (gently curved 125 m path, ego at 10 m/s, 4.5 x 1.8 m obstacles: parked,
+moving along the lanes, one oncoming; 7 lateral offsets x 6 horizons x 9 speeds of velocity
+keeping plus the other active modes; 50 steps of 0.1 s; every candidate fully checked against every
+obstacle at every step) with 0, 10 and 50 obstacles, and a dense grid of about 1,500 candidates.
+Then the round trip of real queries through a Python router to a planner process, minus the
+planner's own compute time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+
+import numpy as np
+
+from services.planner.core.planner import Planner
+from services.planner.memory import tune_allocator
+from services.planner.scenarios import standard_request
+
+ROWS = (
+    ("standard, 0 obstacles", dict(n_obstacles=0)),
+    ("standard, 10 obstacles", dict(n_obstacles=10)),
+    ("standard, 50 obstacles", dict(n_obstacles=50)),
+    ("dense grid, 10 obstacles", dict(n_obstacles=10, lateral=11, horizons=10, speeds=13)),
+)
+
+
+def cpu_model() -> str:
+    """The CPU model name (Linux /proc/cpuinfo), else the platform's processor string."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def percentile(values, q: float) -> float:
+    return float(np.percentile(np.asarray(values, dtype=float), q))
+
+
+def bench_core(cycles: int, warmup: int = 5) -> list[dict]:
+    """Time `Planner.plan` on each row's request; one dict per row."""
+    planner = Planner()
+    rows = []
+    for name, kw in ROWS:
+        req = standard_request(**kw)
+        for _ in range(warmup):
+            planner.plan(req)
+        times, reply = [], None
+        for _ in range(cycles):
+            t0 = time.perf_counter()
+            reply = planner.plan(req)
+            times.append((time.perf_counter() - t0) * 1e3)
+        med, p95 = statistics.median(times), percentile(times, 95)
+        stages = {k: round(v, 3) for k, v in reply.stats.stage_ms.items()}
+        rows.append(
+            {
+                "scene": name,
+                "obstacles": len(req.obstacles),
+                "candidates": reply.stats.candidates,
+                "per_mode": reply.stats.per_mode,
+                "median_ms": round(med, 3),
+                "p95_ms": round(p95, 3),
+                "p95_over_median": round(p95 / med, 2),
+                "candidates_per_ms": round(reply.stats.candidates / med, 1),
+                "status": reply.status,
+                "mode": reply.mode,
+                "stage_ms_last": stages,
+            }
+        )
+    return rows
+
+
+def bench_round_trip(queries: int) -> dict:
+    """Round trip of real queries router -> planner process -> client, minus the planner's compute."""
+    from paas.launcher import running_services
+
+    from services.planner.client import PlannerClient
+
+    req = standard_request(10)
+    with running_services(planners=1) as stack, PlannerClient(connect=[stack.endpoint], timeout=5.0) as client:
+        for _ in range(20):
+            client.plan(req)
+        rtt, compute = [], []
+        for _ in range(queries):
+            t0 = time.perf_counter()
+            reply = client.plan(req)
+            rtt.append((time.perf_counter() - t0) * 1e3)
+            compute.append(reply.stats.compute_ms)
+    overhead = np.asarray(rtt) - np.asarray(compute)
+    return {
+        "queries": queries,
+        "round_trip_p50_ms": round(percentile(rtt, 50), 3),
+        "round_trip_p99_ms": round(percentile(rtt, 99), 3),
+        "overhead_p50_ms": round(percentile(overhead, 50), 3),
+        "overhead_p99_ms": round(percentile(overhead, 99), 3),
+    }
+
+
+def print_table(result: dict, out=sys.stdout) -> None:
+    print(
+        f"PaaS planner benchmark - CPU: {result['cpu']} ({result['cores']} cores), {result['cycles']} cycles", file=out
+    )
+    head = f"{'scene':<26}{'cands':>6}  {'per mode':<44}{'median ms':>10}{'p95 ms':>8}{'p95/med':>8}{'cand/ms':>9}"
+    print(head, file=out)
+    print("-" * len(head), file=out)
+    for r in result["core"]:
+        modes = ", ".join(f"{k.replace('velocity_keeping', 'vk')} {v}" for k, v in sorted(r["per_mode"].items()))
+        print(
+            f"{r['scene']:<26}{r['candidates']:>6}  {modes:<44}{r['median_ms']:>10.2f}{r['p95_ms']:>8.2f}"
+            f"{r['p95_over_median']:>8.2f}{r['candidates_per_ms']:>9.1f}",
+            file=out,
+        )
+    std = next(r for r in result["core"] if r["scene"] == "standard, 10 obstacles")
+    print(f"stage times of the standard scene (ms, last cycle): {std['stage_ms_last']}", file=out)
+    rt = result.get("round_trip")
+    if rt:
+        print(
+            f"Zenoh round trip ({rt['queries']} queries via a Python router): p50 {rt['round_trip_p50_ms']:.2f} ms,"
+            f" p99 {rt['round_trip_p99_ms']:.2f} ms; overhead (round trip - compute) p50 {rt['overhead_p50_ms']:.2f}"
+            f" ms, p99 {rt['overhead_p99_ms']:.2f} ms",
+            file=out,
+        )
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="paas bench planner", description=__doc__)
+    ap.add_argument("--json", action="store_true", help="print machine-readable JSON instead of the table")
+    ap.add_argument("--cycles", type=int, default=200, help="planning cycles per row (default 200)")
+    ap.add_argument("--queries", type=int, default=300, help="round-trip queries (default 300)")
+    ap.add_argument("--no-round-trip", action="store_true", help="skip the Zenoh round-trip measurement")
+    args = ap.parse_args(argv)
+    tune_allocator()
+    result = {"cpu": cpu_model(), "cores": os.cpu_count(), "cycles": args.cycles, "core": bench_core(args.cycles)}
+    if not args.no_round_trip:
+        result["round_trip"] = bench_round_trip(args.queries)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print_table(result)
+    return 0
