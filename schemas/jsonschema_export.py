@@ -13,7 +13,7 @@ from pathlib import Path
 
 import msgspec
 
-from schemas import planner
+from schemas import planner, session
 from schemas.common import ERROR_CODES, SCHEMA_VERSION
 
 OUT_DIR = Path(__file__).resolve().parent / "jsonschema"
@@ -21,6 +21,13 @@ OUT_DIR = Path(__file__).resolve().parent / "jsonschema"
 MESSAGES: dict[str, type] = {
     "plan_request": planner.PlanRequest,
     "plan_reply": planner.PlanReply,
+    "session_tick": session.Tick,
+    "session_ground_truth": session.GroundTruth,
+    "session_route": session.Route,
+    "session_map_request": session.MapRequest,
+    "session_map_reply": session.MapReply,
+    "session_agent_command": session.AgentCommand,
+    "session_metrics": session.Metrics,
 }
 """File stem -> message type. Every message on the bus is listed here."""
 

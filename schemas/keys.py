@@ -44,3 +44,53 @@ def session(session_id: str, *path: str) -> str:
     """Key below one simulation session's namespace, e.g. session('s1', 'clock')."""
     parts = [SESSION_PREFIX, _chunk(session_id, "session id"), *(_chunk(p, "key part") for p in path)]
     return "/".join(parts)
+
+
+SESSION_ALL = f"{SESSION_PREFIX}/**"
+"""Everything of every session (what the recorder subscribes to)."""
+
+
+def session_all(session_id: str) -> str:
+    """Every key of one session."""
+    return f"{SESSION_PREFIX}/{_chunk(session_id, 'session id')}/**"
+
+
+# Channels of a session (schemas/session.py has their messages).
+def session_clock(session_id: str) -> str:
+    """Tick: the sim clock, once per step."""
+    return session(session_id, "clock")
+
+
+def session_ground_truth(session_id: str) -> str:
+    """GroundTruth: ego, actors, traffic lights every tick."""
+    return session(session_id, "ground_truth")
+
+
+def session_route(session_id: str) -> str:
+    """Route: published at start and served as a queryable."""
+    return session(session_id, "route")
+
+
+def session_map(session_id: str) -> str:
+    """Queryable: MapRequest -> MapReply with the OpenDRIVE text."""
+    return session(session_id, "map")
+
+
+def session_metrics(session_id: str) -> str:
+    """Metrics: running and final Leaderboard scores."""
+    return session(session_id, "metrics")
+
+
+def session_agent_trajectory(session_id: str) -> str:
+    """AgentCommand: the agent's trajectory for a tick."""
+    return session(session_id, "agent", "trajectory")
+
+
+def session_planner_request(session_id: str) -> str:
+    """PlanRequest the pipeline sent to the planner (recorded for replays)."""
+    return session(session_id, "planner", "request")
+
+
+def session_planner_reply(session_id: str) -> str:
+    """PlanReply the planner answered (recorded for replays)."""
+    return session(session_id, "planner", "reply")
