@@ -26,7 +26,7 @@ def disk_model(length, width, n: int = 3, *, pedestrian: bool = False):
     width = np.asarray(width, dtype=float)
     if pedestrian:
         return np.zeros(length.shape + (1,)), 0.5 * np.hypot(length, width)
-    if n not in (1, 3, 5) and n < 1:
+    if n < 1:
         raise ValueError(f"disk count must be >= 1, got {n}")
     i = np.arange(n) - (n - 1) / 2.0
     offsets = i * (length[..., None] / n)

@@ -461,7 +461,9 @@ class _Context:
         t3 = time.perf_counter()
         out.update(s=s, x=x, y=y, yaw=yaw, v=v, a=a, kappa=kappa, hits=hits, rej=rej)
         out["_stage_ms"] = {
-            "trajectories": (t1 - t0) * 1e3, "constraints": (t2 - t1) * 1e3, "collision": (t3 - t2) * 1e3,
+            "trajectories": (t1 - t0) * 1e3,
+            "constraints": (t2 - t1) * 1e3,
+            "collision": (t3 - t2) * 1e3,
         }
         return out
 

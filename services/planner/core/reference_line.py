@@ -223,7 +223,10 @@ class ReferenceLine:
             lat = -ex * sn + ey * c
             denom = 1.0 - k * lat
             denom = np.where(np.abs(denom) < 0.05, np.sign(denom + 1e-12) * 0.05, denom)
-            ds = np.clip(along / denom, -2.0, 2.0)
+            ds = along / denom
+            # Damp steps on the curved part; past the ends the extension is straight, one step is exact.
+            inside = (s > 0.0) & (s < self.length)
+            ds = np.where(inside, np.clip(ds, -2.0, 2.0), ds)
             s = s + ds
             if np.max(np.abs(ds)) < (1e-12 if exact else 1e-7):
                 break
