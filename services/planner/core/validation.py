@@ -60,13 +60,13 @@ def decode_request(payload: bytes) -> PlanRequest:
         raise RequestError("too_large", f"message is {len(payload)} bytes, limit {MAX_MESSAGE_BYTES}")
     try:
         p = _probe_decoder.decode(payload)
-    except msgspec.DecodeError as e:
-        raise RequestError("malformed", f"payload is not valid msgpack: {e}") from None
-    except msgspec.ValidationError as e:
+    except msgspec.ValidationError as e:  # a subclass of DecodeError: catch it first
         msg = str(e)
         if "Expected `object`" in msg and "at `$." not in msg:
             raise RequestError("malformed", f"payload must be a msgpack map: {msg}") from None
         raise RequestError("unsupported_version" if "$.version" in msg else "invalid_field", msg) from None
+    except msgspec.DecodeError as e:
+        raise RequestError("malformed", f"payload is not valid msgpack: {e}") from None
     if p.version is None:
         raise RequestError("unsupported_version", f"version: missing; this planner speaks version {SCHEMA_VERSION}")
     if p.version != SCHEMA_VERSION:
@@ -76,7 +76,7 @@ def decode_request(payload: bytes) -> PlanRequest:
         )
     try:
         req = _request_decoder.decode(payload)
-    except msgspec.ValidationError as e:
+    except msgspec.ValidationError as e:  # before DecodeError, its base class
         raise RequestError("invalid_field", str(e)) from None
     except msgspec.DecodeError as e:
         raise RequestError("malformed", str(e)) from None

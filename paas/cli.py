@@ -1,0 +1,68 @@
+"""`paas`: one command line for every PaaS service and tool.
+
+Each sub-command lives in a module exposing `register(subparsers)`, which adds
+its parser(s) and sets `func(args) -> int | None` via `set_defaults`. A new
+service adds its commands to COMMANDS. Only the module of the command being run
+is imported (so `paas health` in a healthcheck stays fast); `paas --help` imports
+them all. A module listed in OPTIONAL may be absent.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+import zenoh
+
+from paas.config import ConfigError
+
+COMMANDS = {
+    "router": "paas.router",
+    "planner": "services.planner.cli",
+    "plan": "services.planner.cli",
+    "health": "paas.health",
+    "bench": "paas.bench",
+    "demo": "paas.demo",
+    "map": "paas.maps.cli",
+}
+OPTIONAL = {"paas.maps.cli"}
+
+
+def _register(module_name: str, subparsers: argparse._SubParsersAction) -> None:
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        if module_name in OPTIONAL and exc.name is not None and module_name.startswith(exc.name):
+            return  # the optional module is not there (a missing dependency of it still fails loudly)
+        raise
+    module.register(subparsers)
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser with every sub-command, or only the modules serving `command` when it is known."""
+    parser = argparse.ArgumentParser(prog="paas", description="PaaS - Planning as a Service")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    modules = [COMMANDS[command]] if command in COMMANDS else list(dict.fromkeys(COMMANDS.values()))
+    for name in modules:
+        _register(name, subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Parse `argv` and run the chosen sub-command; returns the process exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser(argv[0] if argv else None).parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ConfigError as exc:
+        print(f"paas {args.command}: configuration error: {exc}", file=sys.stderr)
+        return 2
+    except zenoh.ZError as exc:
+        print(f"paas {args.command}: zenoh: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
