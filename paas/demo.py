@@ -12,12 +12,11 @@ from __future__ import annotations
 import argparse
 import time
 
-import msgspec
 import numpy as np
 
 from paas.launcher import running_services
 from services.planner.client import PlannerClient
-from services.planner.scenarios import advance_obstacles, standard_request, straight_request, vehicle
+from services.planner.scenarios import rollout, standard_request, straight_request, vehicle
 
 PATH_X = np.arange(0.0, 151.0)
 PATH_Y = np.zeros_like(PATH_X)
@@ -70,39 +69,35 @@ def describe(title: str, reply, rtt_ms: float) -> str:
     return "\n".join(lines)
 
 
-def closed_loop(client: PlannerClient, steps: int = 70, dt: float = 0.1) -> str:
-    """Drive the parked-car scene through the service: replan every dt, follow the plan."""
+class _TimedClient:
+    """A PlannerClient whose `plan` also records each round trip (ms)."""
+
+    def __init__(self, client: PlannerClient):
+        self.client, self.rtt_ms = client, []
+
+    def plan(self, request):
+        t0 = time.perf_counter()
+        reply = self.client.plan(request)
+        self.rtt_ms.append((time.perf_counter() - t0) * 1e3)
+        return reply
+
+
+def closed_loop(client: PlannerClient, steps: int = 70) -> str:
+    """Drive the parked-car scene through the service: replan every 0.1 s, follow the plan."""
     req = straight_request(
         v=8.0, obstacles=[vehicle(PATH_X, PATH_Y, 40.0, 0.0, 0.0, "parked")], left=5.25, request_id="demo-loop"
     )
-    modes, statuses, rtts, clearance = [], [], [], np.inf
-    for i in range(steps):
-        t0 = time.perf_counter()
-        reply = client.plan(req)
-        rtts.append((time.perf_counter() - t0) * 1e3)
-        modes.append(reply.mode)
-        statuses.append(reply.status)
-        tr = reply.trajectory
-        j = round(dt / (tr.t[1] - tr.t[0]))
-        ego = msgspec.structs.replace(
-            req.ego, x=tr.x[j], y=tr.y[j], yaw=tr.yaw[j], v=max(tr.v[j], 0.0), a=tr.a[j], kappa=tr.kappa[j]
-        )
-        ob = req.obstacles[0]
-        clearance = min(clearance, float(np.hypot(ego.x - ob.x, ego.y - ob.y)))
-        req = msgspec.structs.replace(
-            req,
-            request_id=f"demo-loop-{i + 1}",
-            stamp=req.stamp + dt,
-            ego=ego,
-            obstacles=advance_obstacles(req.obstacles, dt),
-            previous_trajectory=tr,
-        )
-    e = req.ego
-    ok = sum(s == "ok" for s in statuses)
+    timed = _TimedClient(client)
+    hist = rollout(timed, req, steps)
+    ob = req.obstacles[0]
+    clearance = min(float(np.hypot(r.ego.x - ob.x, r.ego.y - ob.y)) for r, _ in hist)
+    modes = sorted({rep.mode for _, rep in hist})
+    ok = sum(rep.status == "ok" for _, rep in hist)
+    e = hist[-1][0].ego
     return (
-        f"* closed loop over Zenoh, parked car at x=40 m: {steps} cycles, {ok} ok, modes {sorted(set(modes))}\n"
+        f"* closed loop over Zenoh, parked car at x=40 m: {steps} cycles, {ok} ok, modes {modes}\n"
         f"  the ego passed it: now at x={e.x:.1f} y={e.y:.2f} m, {e.v:.1f} m/s; closest centre distance"
-        f" {clearance:.2f} m; round trip p50 {np.median(rtts):.1f} ms"
+        f" {clearance:.2f} m; round trip p50 {np.median(timed.rtt_ms):.1f} ms"
     )
 
 
