@@ -11,6 +11,7 @@ One call of `Planner.plan`:
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -112,6 +113,10 @@ class _Context:
         self.low_speed = start.v < p.low_speed
         tracks = build_tracks(req.obstacles, self.t, p_min=p.p_min, disks=p.disks)
         self.tracks = tracks
+        ox, oy = float(start.x), float(start.y)
+        self.origin = (ox, oy)
+        self.ref_local = self.ref.view(ox, oy)
+        self.tracks_local = dataclasses.replace(tracks, x=tracks.x - ox, y=tracks.y - oy)
         self._project_tracks()
         self._mark("obstacles")
         stop_s = self._active_stop()
@@ -324,7 +329,7 @@ class _Context:
             J_d = poly.jerk_integral(c, uniq[:, 1])[inv]
         self._mark("profiles")
         # Every candidate x step at once: trajectories, constraint masks, collisions.
-        r = self._evaluate_all(np.arange(N), cand_lon, cand_d, T, (ls, lv, la, lj), lat, stop_s)
+        r = self._evaluate_all(cand_lon, cand_d, T, (ls, lv, la, lj), lat, stop_s)
         for k, ms in r.pop("_stage_ms").items():
             self.stats.stage_ms[k] = self.stats.stage_ms.get(k, 0.0) + ms
         rej = r["rej"]
@@ -370,17 +375,7 @@ class _Context:
             reply.candidates = candidates
             return reply
         i = int(np.flatnonzero(valid)[np.argmin(total[valid])])
-        traj = Trajectory(
-            t=t.tolist(),
-            x=x[i].tolist(),
-            y=y[i].tolist(),
-            yaw=yaw[i].tolist(),
-            v=v[i].tolist(),
-            a=a[i].tolist(),
-            kappa=kappa[i].tolist(),
-            stamp=req.stamp,
-            stitched=self.stats.stitched,
-        )
+        traj = self._trajectory(x[i], y[i], yaw[i], v[i], a[i], kappa[i])
         cost = {
             "total": float(total[i]),
             "lateral": float(C_d[i]),
@@ -406,26 +401,49 @@ class _Context:
             candidates=candidates,
         )
 
-    def _evaluate_all(self, idx, cand_lon, cand_d, T, lon_eval, lat, stop_s) -> dict:
-        """Trajectories, constraint masks and collisions of candidates `idx` (all steps, all obstacles)."""
+    def _trajectory(self, x, y, yaw, v, a, kappa) -> Trajectory:
+        """One candidate's rows as a wire trajectory in the map frame; t = 0 is exactly the start state."""
+        ox, oy = self.origin
+        c = self.start_cart
+        cols = [np.asarray(q, dtype=float) for q in (x, y, yaw, v, a, kappa)]
+        cols[0] = cols[0] + ox
+        cols[1] = cols[1] + oy
+        for col, v0 in zip(cols, (c.x, c.y, c.yaw, c.v, c.a, c.kappa), strict=True):
+            col[0] = float(v0)
+        return Trajectory(
+            t=self.t.tolist(),
+            x=cols[0].tolist(),
+            y=cols[1].tolist(),
+            yaw=cols[2].tolist(),
+            v=cols[3].tolist(),
+            a=cols[4].tolist(),
+            kappa=cols[5].tolist(),
+            stamp=self.req.stamp,
+            stitched=self.stats.stitched,
+        )
+
+    def _evaluate_all(self, cand_lon, cand_d, T, lon_eval, lat, stop_s) -> dict:
+        """Trajectories, constraint masks and collisions of every candidate, step and obstacle at once.
+
+        The (candidates, steps) arrays are float32 with x, y relative to the start position (about
+        1e-5 m resolution within a few hundred metres): half the memory traffic of float64.
+        """
         p, sp = self.p, self.sp
         t0 = time.perf_counter()
-        ls, lv, la, lj = lon_eval
-        li = cand_lon[idx]
-        s, sd, sdd, sddd = ls[li], lv[li], la[li], lj[li]
+        f32 = np.float32
+        s, sd, sdd, sddd = (q.astype(f32)[cand_lon] for q in lon_eval)
         out = {}
         if lat is None:
-            d, dd, ddd, dddd, out["J_d"] = self._lateral_low_speed(cand_d[idx], s, sd, sdd, sddd, T[idx])
+            d, dd, ddd, dddd, out["J_d"] = self._lateral_low_speed(cand_d, s, sd, sdd, sddd, T)
         else:
             pd, pv_, pa, pj, inv = lat
-            ii = inv[idx]
-            d, dd, ddd, dddd = pd[ii], pv_[ii], pa[ii], pj[ii]
-        ref_pts = self.ref.sample_frame(s)
+            d, dd, ddd, dddd = (q.astype(f32)[inv] for q in (pd, pv_, pa, pj))
+        ref_pts = self.ref_local.sample_frame(s)
         cart = self.ref.to_cartesian(FrenetState(s=s, s_dot=sd, s_ddot=sdd, d=d, d_dot=dd, d_ddot=ddd), ref=ref_pts)
         x, y, v, a, kappa = cart.x, cart.y, cart.v, cart.a, cart.kappa
         yaw = self._fill_standstill_yaw(cart.yaw, v)
         t1 = time.perf_counter()
-        n = idx.size
+        n = cand_lon.size
         rej = {}
         rej["lon_jerk"] = np.any(np.abs(sddd) > sp.j_max + 1e-9, axis=1)
         rej["lat_jerk"] = np.any(np.abs(dddd) > sp.j_max + 1e-9, axis=1)
@@ -454,7 +472,7 @@ class _Context:
             still = ~moving_xy
             ego_cos[still], ego_sin[still] = np.cos(yaw[still]), np.sin(yaw[still])
         hits = collision_check(
-            x, y, yaw, self.ego_offsets, self.ego_radius, self.tracks, p.collision_margin, ego_cos, ego_sin
+            x, y, yaw, self.ego_offsets, self.ego_radius, self.tracks_local, p.collision_margin, ego_cos, ego_sin
         )
         tr = self.tracks
         rej["collision"] = hits[:, tr.hard].any(axis=1) if tr.count else np.zeros(n, dtype=bool)
@@ -547,9 +565,9 @@ class _Context:
                 mode=str(cand_mode[i]),
                 T=float(T[i]),
                 d=float(cand_d[i]),
-                x=x[i].tolist(),
-                y=y[i].tolist(),
-                v=v[i].tolist(),
+                x=(np.asarray(x[i], dtype=float) + self.origin[0]).tolist(),
+                y=(np.asarray(y[i], dtype=float) + self.origin[1]).tolist(),
+                v=np.asarray(v[i], dtype=float).tolist(),
                 cost=float(total[i]),
                 feasible=bool(valid[i]),
                 reason=reasons[i],

@@ -63,6 +63,40 @@ def lateral_arc_derivatives(s_dot, s_ddot, d_dot, d_ddot):
     return d_s, d_ss
 
 
+@dataclass(frozen=True)
+class TableView:
+    """The dense table as arrays of one dtype (x, y shifted by an origin), for linear interpolation."""
+
+    cols: tuple  # x, y, heading, cos, sin, kappa, dkappa
+    slopes: tuple  # forward differences of cols
+    s0: np.generic
+    inv_step: np.generic
+    n_last: int
+
+    @staticmethod
+    def of(line: ReferenceLine, origin_x: float, origin_y: float, dtype) -> TableView:
+        h = line.table_heading
+        cols = [
+            line.table_x - origin_x,
+            line.table_y - origin_y,
+            h,
+            np.cos(h),
+            np.sin(h),
+            line.table_kappa,
+            line.table_dkappa,
+        ]
+        cols = tuple(np.asarray(c, dtype=dtype) for c in cols)
+        slopes = tuple(np.append(np.diff(c), c.dtype.type(0)) for c in cols)
+        return TableView(cols, slopes, dtype(line.table_s[0]), dtype(1.0 / line.step), line.table_s.size - 2)
+
+    def sample_frame(self, s):
+        """x, y, heading, cos, sin, kappa, dkappa at arc lengths s (any shape), in this view's dtype."""
+        f = (s - self.s0) * self.inv_step
+        i = np.clip(f.astype(np.intp), 0, self.n_last)
+        w = f - i.astype(f.dtype)
+        return tuple(np.take(c, i) + w * np.take(dc, i) for c, dc in zip(self.cols, self.slopes, strict=True))
+
+
 class ReferenceLine:
     """A smooth reference line through a polyline, with a dense arc-length table."""
 
@@ -140,17 +174,7 @@ class ReferenceLine:
         self.table_kappa = np.concatenate([zeros, k, zeros])
         self.table_dkappa = np.concatenate([zeros, dk, zeros])
         self._s0 = float(self.table_s[0])
-        self._cols = (
-            self.table_x,
-            self.table_y,
-            self.table_heading,
-            np.cos(self.table_heading),
-            np.sin(self.table_heading),
-            self.table_kappa,
-            self.table_dkappa,
-        )
-        self._slopes = tuple(np.append(np.diff(c), 0.0) for c in self._cols)
-        self._n_last = self.table_s.size - 2
+        self._table = TableView.of(self, 0.0, 0.0, np.float64)
 
     # ----------------------------------------------------------------- fast lookup
     def sample(self, s):
@@ -163,11 +187,11 @@ class ReferenceLine:
 
     def sample_frame(self, s):
         """As `sample`, plus cos and sin of the heading (interpolated, so no trigonometry per point)."""
-        s = np.asarray(s, dtype=float)
-        f = (s - self._s0) * (1.0 / self.step)
-        i = np.clip(f.astype(np.intp), 0, self._n_last)
-        w = f - i
-        return tuple(np.take(c, i) + w * np.take(dc, i) for c, dc in zip(self._cols, self._slopes, strict=True))
+        return self._table.sample_frame(np.asarray(s, dtype=float))
+
+    def view(self, origin_x: float, origin_y: float, dtype=np.float32) -> TableView:
+        """The table in another dtype with x, y relative to an origin (float32 hot paths keep mm precision)."""
+        return TableView.of(self, origin_x, origin_y, dtype)
 
     def exact(self, s):
         """Reference point from the spline itself (inside) or the straight extensions (outside)."""
