@@ -1,0 +1,1 @@
+"""Simulator service: the CARLA stand-in that runs sessions and scores drives."""

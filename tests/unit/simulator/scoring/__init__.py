@@ -1,0 +1,1 @@
+"""Unit tests of the Leaderboard 1.0 scorer (services.simulator.scoring)."""
