@@ -321,12 +321,14 @@ class _Context:
         J_s = poly.jerk_integral(lon.coef, lon.T)[cand_lon]
         lat = None
         if not self.low_speed:
-            key = np.round(np.stack([cand_d, T], axis=1), 9)
-            uniq, inv = np.unique(key, axis=0, return_inverse=True)
-            inv = inv.ravel()
-            c = poly.quintic(st.d, st.d_dot, st.d_ddot, uniq[:, 0], 0.0, 0.0, uniq[:, 1])
-            lat = (*poly.evaluate(c, uniq[:, 1], t), inv)
-            J_d = poly.jerk_integral(c, uniq[:, 1])[inv]
+            # One quintic per distinct (d_j, T_i), on the grid of both.
+            d_vals, d_idx = np.unique(cand_d, return_inverse=True)
+            T_vals, T_idx = np.unique(T, return_inverse=True)
+            inv = d_idx.ravel() * T_vals.size + T_idx.ravel()
+            gd, gT = (q.ravel() for q in np.meshgrid(d_vals, T_vals, indexing="ij"))
+            c = poly.quintic(st.d, st.d_dot, st.d_ddot, gd, 0.0, 0.0, gT)
+            lat = (*poly.evaluate(c, gT, t), inv)
+            J_d = poly.jerk_integral(c, gT)[inv]
         self._mark("profiles")
         # Every candidate x step at once: trajectories, constraint masks, collisions.
         r = self._evaluate_all(cand_lon, cand_d, T, (ls, lv, la, lj), lat, stop_s)

@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
+from scipy.linalg import solve_banded
 
 STANDSTILL_SPEED = 0.01
 """Below this speed (m/s) a sample counts as standing still: its heading is not the direction of motion."""
@@ -61,6 +61,41 @@ def lateral_arc_derivatives(s_dot, s_ddot, d_dot, d_ddot):
     d_s = d_dot / s_dot
     d_ss = (d_ddot - d_s * s_ddot) / s_dot**2
     return d_s, d_ss
+
+
+class NaturalCubic:
+    """Natural cubic spline through (u_i, y_i): second derivative zero at both ends (a line for 2 points).
+
+    Second derivatives M from the tridiagonal system h_{i-1} M_{i-1} + 2 (h_{i-1} + h_i) M_i + h_i M_{i+1}
+    = 6 (dy_i / h_i - dy_{i-1} / h_{i-1}); each interval is then a cubic in t = u - u_i.
+    """
+
+    def __init__(self, u: np.ndarray, y: np.ndarray):
+        h = np.diff(u)
+        n = u.size
+        m = np.zeros(n)
+        if n > 2:
+            slope = np.diff(y) / h
+            ab = np.zeros((3, n - 2))
+            ab[0, 1:] = h[1:-1]
+            ab[1] = 2.0 * (h[:-1] + h[1:])
+            ab[2, :-1] = h[1:-1]
+            m[1:-1] = solve_banded((1, 1), ab, 6.0 * np.diff(slope))
+        self.knots = u
+        self.c0 = y[:-1]
+        self.c1 = np.diff(y) / h - h * (2.0 * m[:-1] + m[1:]) / 6.0
+        self.c2 = 0.5 * m[:-1]
+        self.c3 = np.diff(m) / (6.0 * h)
+
+    def derivatives(self, u):
+        """Value and first three derivatives at u (clamped to the knot range's end intervals)."""
+        i = np.clip(np.searchsorted(self.knots, u, side="right") - 1, 0, self.c0.size - 1)
+        t = u - self.knots[i]
+        c0, c1, c2, c3 = self.c0[i], self.c1[i], self.c2[i], self.c3[i]
+        f = c0 + t * (c1 + t * (c2 + t * c3))
+        f1 = c1 + t * (2.0 * c2 + 3.0 * c3 * t)
+        f2 = 2.0 * c2 + 6.0 * c3 * t
+        return f, f1, f2, 6.0 * c3 + 0.0 * t
 
 
 @dataclass(frozen=True)
@@ -116,13 +151,12 @@ class ReferenceLine:
                 f"reference_path: points {bad[0]} and {bad[0] + 1} coincide (spacing < {min_spacing} m)"
             )
         u = np.concatenate([[0.0], np.cumsum(seg)])
-        sx = CubicSpline(u, x, bc_type="natural" if x.size > 2 else "not-a-knot")
-        sy = CubicSpline(u, y, bc_type="natural" if x.size > 2 else "not-a-knot")
+        sx, sy = NaturalCubic(u, x), NaturalCubic(u, y)
         # Arc length of the spline by dense trapezoidal integration of |r'(u)|; s <-> u by
         # interpolation of that table (u is within 1e-3 of s, so the map is smooth and near identity).
         n_fine = max(int(u[-1] / 0.05) + 2, 16)
         uf = np.linspace(0.0, u[-1], n_fine)
-        speed = np.hypot(sx(uf, 1), sy(uf, 1))
+        speed = np.hypot(sx.derivatives(uf)[1], sy.derivatives(uf)[1])
         sf = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(uf))])
         self.length = float(sf[-1])
         self.input_s = np.interp(u, uf, sf)
@@ -141,10 +175,8 @@ class ReferenceLine:
         """
         s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
         u = np.interp(s, self._sf, self._uf)
-        x, y = self._x(u), self._y(u)
-        dx, dy = self._x(u, 1), self._y(u, 1)
-        ddx, ddy = self._x(u, 2), self._y(u, 2)
-        dddx, dddy = self._x(u, 3), self._y(u, 3)
+        x, dx, ddx, dddx = self._x.derivatives(u)
+        y, dy, ddy, dddy = self._y.derivatives(u)
         q = dx * dx + dy * dy
         num = dx * ddy - dy * ddx
         kappa = num / q**1.5
