@@ -26,6 +26,7 @@ COMMANDS = {
     "bench": "paas.bench",
     "demo": "paas.demo",
     "map": "paas.maps.cli",
+    "pipeline": "services.planner.pipeline.cli",
 }
 OPTIONAL = {"paas.maps.cli"}
 

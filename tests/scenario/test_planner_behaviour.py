@@ -170,3 +170,35 @@ def test_unlikely_hypothesis_costs_but_does_not_block(planner):
     )
     rep_hard = planner.plan(straight_request(v=8.0, obstacles=[hard], left=1.75))
     assert rep_hard.stats.rejected.get("collision", 0) > rep.stats.rejected.get("collision", 0)
+
+
+def test_merges_into_target_lane(planner):
+    from schemas.planner import TargetLane
+
+    req = straight_request(v=8.0, left=5.25, target_lane=TargetLane(d=3.5, width=3.5))
+    first = planner.plan(req)
+    assert first.mode == "merging", "with a free target lane the merge wins"
+    hist = rollout(planner, req, steps=60)
+    assert abs(hist[-1][0].ego.y - 3.5) < 0.5, "the ego ends in the target lane"
+
+
+def test_merges_into_gap_between_two_vehicles(planner):
+    from schemas.planner import TargetLane
+
+    pv = vehicle(PATH_X, PATH_Y, 30.0, 3.5, 8.0, "pv")
+    fv = vehicle(PATH_X, PATH_Y, 0.0, 3.5, 8.0, "fv")
+    req = straight_request(v=8.0, left=5.25, obstacles=[pv, fv], target_lane=TargetLane(d=3.5, width=3.5))
+    hist = rollout(planner, req, steps=60)
+    for r, _ in hist:
+        for ob in r.obstacles:
+            assert not (abs(r.ego.x - ob.x) < 4.5 and abs(r.ego.y - ob.y) < 1.8)
+    e = hist[-1][0]
+    assert abs(e.ego.y - 3.5) < 0.6
+    assert e.obstacles[1].x < e.ego.x < e.obstacles[0].x, "it slotted in between fv and pv"
+
+
+def test_short_stop_is_planned_not_a_fallback(planner):
+    # 5 m/s with 7.5 m to the line: a 1.7 m/s^2 stop, only possible with short terminal times.
+    rep = planner.plan(straight_request(v=5.0, stops=[(5.0 + 2.25 + 7.5, 0.0, "red_light")]))
+    assert rep.status == "ok" and rep.mode == "stopping"
+    assert max(rep.trajectory.x) + 2.25 <= 5.0 + 2.25 + 7.5 + 0.05

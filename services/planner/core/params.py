@@ -98,7 +98,7 @@ class PlannerParams:
     """Style-independent limits and model choices."""
 
     v_max: float = 25.0  # hard speed limit of the vehicle (m/s)
-    kappa_max: float = 0.2  # |curvature| limit, about a 5 m turning radius (1/m)
+    kappa_max: float = 0.3  # |curvature| limit, a 3.3 m turning radius: CARLA junction turns reach 0.26 (1/m)
     a_emergency: float = 8.0  # emergency deceleration of the fallback (m/s^2)
     j_emergency: float = 20.0  # jerk limit of the emergency ramp (m/s^3)
     min_one_minus_kd: float = 0.2  # offsets with 1 - kappa d below this are not sampled

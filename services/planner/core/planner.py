@@ -131,7 +131,9 @@ class _Context:
         )
         lattice.velocity_keeping(lon, st, v_target, self.horizons, req.options.speed_offsets, offsets)
         if stop_s is not None:
-            lattice.stopping(lon, st, stop_s - 0.5 * self.ego_len, self.horizons, req.options.stop_offsets, offsets)
+            lattice.stopping(
+                lon, st, stop_s - 0.5 * self.ego_len, self._stop_horizons(stop_s), req.options.stop_offsets, offsets
+            )
         if lead is not None:
             m, fn = lead
             dl = self.track_d[m, 0]
@@ -213,6 +215,17 @@ class _Context:
         if best is not None:
             self.stats.active_stop = best - front
         return best
+
+    def _stop_horizons(self, stop_s: float) -> list[float]:
+        """Terminal times of the stopping mode: the request's horizons plus 0.7-1.3 x the time a
+        constant deceleration would take to stop at the point (short stops need short T)."""
+        dist = max(stop_s - (self.st.s + 0.5 * self.ego_len), 0.0)
+        horizons = set(self.horizons)
+        if self.st.s_dot > 0.5:
+            t_stop = 2.0 * dist / self.st.s_dot
+            top = (self.K - 1) * self.dt
+            horizons |= {round(min(max(f * t_stop, 1.0), top), 6) for f in (0.7, 0.85, 1.0, 1.15, 1.3)}
+        return sorted(horizons)
 
     def _target_speed(self) -> float:
         """Desired speed capped by v_max and by the curvature ahead (with room to brake)."""
@@ -350,7 +363,9 @@ class _Context:
         dev = lon.deviation[cand_lon]
         c_lat_jerk, c_lon_jerk = sp.k_j * J_d, sp.k_j * J_s
         c_time = sp.k_t * T
-        c_off = sp.k_d * cand_d**2
+        # Lateral offset is penalised from the lane the ego should end in: the target lane when one is given.
+        d_goal = 0.0 if req.target_lane is None else req.target_lane.d
+        c_off = sp.k_d * (cand_d - d_goal) ** 2
         c_dist = np.where(vk, 0.0, sp.k_s * dev)
         c_speed = np.where(vk, sp.k_v * dev, 0.0)
         mean_speed = (s[:, -1] - s[:, 0]) / t[-1]

@@ -1,0 +1,42 @@
+"""`paas pipeline --session ID`: turn a simulation session's world into plan requests and agent commands."""
+
+from __future__ import annotations
+
+import argparse
+
+from paas import cli_args
+from paas.config import load_config
+from paas.log import LEVELS
+from services.planner.pipeline.config import SERVICE, PipelineConfig
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the `pipeline` sub-command (wired into paas/cli.py's COMMANDS by its owner)."""
+    p = subparsers.add_parser(
+        "pipeline",
+        help="plan for one simulation session (ground truth -> planner -> agent commands)",
+        description="Subscribe to a session's clock, ground truth and route, fetch its map, query the planner "
+        "every frame and publish the agent's trajectory (a braking fallback when planning fails).",
+    )
+    p.add_argument("--session", help="session id (required here or in the config / PAAS_PIPELINE_SESSION)")
+    cli_args.add_zenoh_args(p)
+    cli_args.add_config_arg(p, SERVICE)
+    p.add_argument("--instance", help="instance id (default <hostname>-<pid>)")
+    p.add_argument("--planner-timeout", type=float, dest="planner_timeout_s", help="seconds to wait for a plan")
+    p.add_argument("--speed-cap", type=float, dest="speed_cap", help="scenario speed cap, m/s")
+    p.add_argument("--log-level", choices=LEVELS)
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from services.planner.pipeline.service import main
+
+    overrides = {
+        "session": args.session,
+        "connect": args.connect,
+        "instance": args.instance,
+        "planner_timeout_s": args.planner_timeout_s,
+        "speed_cap": args.speed_cap,
+        "log_level": args.log_level,
+    }
+    return main(load_config(PipelineConfig, SERVICE, file=args.config, overrides=overrides))

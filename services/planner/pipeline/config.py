@@ -1,0 +1,53 @@
+"""Settings of `paas pipeline` (env prefix PAAS_PIPELINE_): the bus side plus the core's tuning (CoreConfig)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import field
+
+from paas import bus
+from paas.config import about, at_least, each, positive, validator
+from paas.log import LogLevel
+from schemas import keys
+from services.planner.pipeline.core import CoreConfig
+
+SERVICE = "pipeline"
+
+
+def _check_instance(value: str) -> None:
+    keys.alive(SERVICE, value)
+
+
+def _check_session(value: str) -> None:
+    keys.session(value)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class PipelineConfig(CoreConfig):
+    """What the adapter needs (session, router, timeouts); the inherited fields tune the core."""
+
+    session: str = field(metadata=about("simulation session id (required)", validator(_check_session)))
+    connect: list[str] = field(
+        default_factory=list,
+        metadata=about(
+            f"router endpoints (empty: ${bus.CONNECT_ENV} or {bus.DEFAULT_CONNECT})", each(bus.check_endpoint)
+        ),
+    )
+    instance: str = field(
+        default_factory=bus.default_instance, metadata=about("instance id", validator(_check_instance))
+    )
+    connect_timeout: float = field(
+        default=0.0, metadata=about("seconds to keep retrying the router at start-up", at_least(0.0))
+    )
+    planner_timeout_s: float = field(
+        default=0.3, metadata=about("wait this long for a plan reply, then brake", positive)
+    )
+    map_timeout_s: float = field(default=5.0, metadata=about("timeout of one map / route query, s", positive))
+    startup_timeout_s: float = field(
+        default=60.0, metadata=about("give up when no map and route came in this long", positive)
+    )
+    exit_when_finished: bool = field(
+        default=True, metadata=about("stop when the session clock reports state 'finished'")
+    )
+    log_level: LogLevel = field(default="info", metadata=about("log level"))
+    stats_interval: float = field(default=10.0, metadata=about("seconds between progress log lines", positive))

@@ -1,0 +1,246 @@
+"""The pipeline adapter: session inputs from Zenoh into PipelineCore, its requests to the planner, commands out.
+
+Per session `sid` (keys from schemas.keys):
+  in   `session_clock(sid)` (Tick: sim time for freshness, 'finished' ends the run),
+       `session_ground_truth(sid)` (GroundTruth: one plan per frame, the newest when behind),
+       `session_map(sid)` (queried once: MapReply.xodr parsed from text),
+       `session_route(sid)` (subscribed, and queried at start-up);
+  out  `session_planner_request(sid)` / `session_planner_reply(sid)` (every request and reply, for replays),
+       `session_agent_trajectory(sid)` (AgentCommand, CongestionControl.BLOCK: one per frame, never silence:
+       a braking fallback with status 'fallback' when the inputs are stale, the ego is off the route, or
+       the planner errs or does not answer within `planner_timeout_s`).
+Liveliness token `keys.alive("pipeline", instance)` once the map and route are loaded.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+
+from paas import bus
+from paas.log import setup_logging
+from paas.maps import RoadMap, parse_xodr
+from schemas import keys
+from schemas.planner import PlanReply
+from schemas.session import AgentCommand, GroundTruth, MapReply, MapRequest, Route, Tick
+from services.planner.client import PlannerClient, PlannerError
+from services.planner.pipeline.config import SERVICE, PipelineConfig
+from services.planner.pipeline.core import PipelineCore, SafeStop, fallback_command
+
+log = logging.getLogger("paas.pipeline")
+
+
+def load_road_map(xodr: str) -> RoadMap:
+    """RoadMap from OpenDRIVE text (paas.maps parses XML text directly; no temp file needed)."""
+    return RoadMap(parse_xodr(xodr))
+
+
+class _Latest:
+    """A one-slot mailbox: the newest GroundTruth wins; `skipped` counts frames overwritten unread."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self._item: GroundTruth | None = None
+        self.skipped = 0
+
+    def put(self, item: GroundTruth) -> None:
+        with self._cond:
+            if self._item is not None:
+                self.skipped += 1
+            self._item = item
+            self._cond.notify()
+
+    def take(self, timeout: float) -> GroundTruth | None:
+        with self._cond:
+            if self._item is None:
+                self._cond.wait(timeout)
+            item, self._item = self._item, None
+            return item
+
+
+class Pipeline:
+    """The running adapter on one ServiceRuntime (`run` blocks until the runtime is asked to stop)."""
+
+    def __init__(self, config: PipelineConfig, runtime: bus.ServiceRuntime) -> None:
+        self.config = config
+        self.rt = runtime
+        self.sid = config.session
+        self.clock: float | None = None
+        self._route: Route | None = None
+        self._route_new = threading.Event()
+        self._latest = _Latest()
+        self.core: PipelineCore | None = None
+        self.road_map: RoadMap | None = None
+        self.counts = {"frames": 0, "planned": 0, "fallback": 0, "safe_stop": 0, "errors": 0}
+
+    # -- callbacks (Zenoh threads: never block) --------------------------------------------
+    def _on_tick(self, tick: Tick) -> None:
+        self.clock = tick.stamp if self.clock is None else max(self.clock, tick.stamp)
+        if tick.state == "finished" and self.config.exit_when_finished:
+            self.rt.request_stop("session finished")
+
+    def _on_route(self, route: Route) -> None:
+        self._route = route
+        self._route_new.set()
+
+    def _on_ground_truth(self, gt: GroundTruth) -> None:
+        self._latest.put(gt)
+
+    # -- start-up ------------------------------------------------------------------------------
+    def _retry(self, what: str, fetch, deadline: float):
+        """Call `fetch()` until it returns non-None, the deadline passes or a stop is requested."""
+        delay = 0.2
+        while not self.rt.stopping:
+            try:
+                result = fetch()
+                if result is not None:
+                    return result
+            except bus.BusError as exc:
+                log.info("waiting for the %s: %s", what, exc)
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"no {what} for session {self.sid} within {self.config.startup_timeout_s:g} s")
+            time.sleep(delay)
+            delay = min(delay * 2.0, 2.0)
+        return None
+
+    def _fetch_map(self) -> RoadMap | None:
+        (reply,) = bus.query(
+            self.rt.session, keys.session_map(self.sid), MapRequest(), MapReply, timeout=self.config.map_timeout_s
+        )[:1]
+        if reply.status != "ok" or not reply.xodr:
+            detail = reply.error.message if reply.error else "empty map"
+            raise bus.QueryFailed(f"map of session {self.sid}: {reply.status}: {detail}")
+        road_map = load_road_map(reply.xodr)
+        log.info("map %s: %d lanes, %d signals", reply.town or "?", len(road_map.lanes), len(road_map.signals))
+        return road_map
+
+    def _fetch_route(self) -> Route | None:
+        if self._route is not None:
+            return self._route
+        (route,) = bus.query(
+            self.rt.session, keys.session_route(self.sid), b"", Route, timeout=self.config.map_timeout_s
+        )[:1]
+        if self._route is None:
+            self._route = route
+        return self._route
+
+    # -- per frame -----------------------------------------------------------------------------
+    def handle(self, gt: GroundTruth) -> AgentCommand:
+        """One frame: request, plan, command (published); returns the command sent."""
+        cfg = self.config
+        self.counts["frames"] += 1
+        core = self.core
+        if self._route_new.is_set():
+            self._route_new.clear()
+            route = self._route
+            if route is not None and route != core.route:
+                log.info("route changed: %d points, %.0f m", len(route.x), route.length)
+                core = self.core = PipelineCore(self.road_map, route, cfg)
+        try:
+            request = core.step(gt, now=self.clock)
+        except Exception as exc:  # the core must never silence the agent
+            log.exception("pipeline core failed on tick %d", gt.tick)
+            self.counts["errors"] += 1
+            return self._brake(gt, f"pipeline error: {type(exc).__name__}: {exc}")
+        if isinstance(request, SafeStop):
+            self.counts["safe_stop"] += 1
+            core.observe_reply(None)
+            return self._brake(gt, f"{request.reason}: {request.detail}")
+        self.req_pub.put(request)
+        note = ""
+        reply: PlanReply | None = None
+        try:
+            reply = self.planner.plan(request, timeout=cfg.planner_timeout_s)
+        except PlannerError as exc:
+            note = f"planner: {type(exc).__name__}: {exc}"
+        if reply is not None:
+            self.rep_pub.put(reply)
+            if reply.request_id != request.request_id:
+                note, reply = f"planner answered {reply.request_id!r} for {request.request_id!r}", None
+            elif reply.status == "error" or reply.trajectory is None:
+                err = reply.error
+                note, reply = f"planner error: {err.code}: {err.message}" if err else "planner error", None
+        if reply is None:
+            core.observe_reply(None)
+            return self._brake(gt, note)
+        core.observe_reply(reply)
+        self.counts["planned" if reply.status == "ok" else "fallback"] += 1
+        command = AgentCommand(
+            session=self.sid,
+            tick=gt.tick,
+            stamp=gt.stamp,
+            trajectory=reply.trajectory,
+            status=reply.status,
+            mode=reply.mode,
+            source="planner",
+            note="" if reply.status == "ok" else "planner fallback",
+        )
+        self.cmd_pub.put(command)
+        return command
+
+    def _brake(self, gt: GroundTruth, note: str) -> AgentCommand:
+        self.counts["fallback"] += 1
+        if self.counts["fallback"] & (self.counts["fallback"] - 1) == 0:
+            log.warning("tick %d: braking fallback (%s)", gt.tick, note)
+        command = fallback_command(self.sid, gt.tick, gt.stamp, gt.ego, note, decel=self.config.fallback_decel)
+        self.cmd_pub.put(command)
+        return command
+
+    def _work(self) -> None:
+        while not self.rt.stopping:
+            gt = self._latest.take(timeout=0.2)
+            if gt is None:
+                continue
+            try:
+                self.handle(gt)
+            except Exception:
+                log.exception("tick %d: could not answer", gt.tick)
+
+    # -- life cycle ------------------------------------------------------------------------------
+    def run(self) -> str:
+        """Subscribe, load map and route, declare alive, answer frames until stopped; returns the stop reason."""
+        cfg, rt, sid = self.config, self.rt, self.sid
+        rt.subscribe(keys.session_clock(sid), Tick, self._on_tick)
+        rt.subscribe(keys.session_route(sid), Route, self._on_route)
+        self.cmd_pub = rt.publisher(keys.session_agent_trajectory(sid), block=True)
+        self.req_pub = rt.publisher(keys.session_planner_request(sid), block=True)
+        self.rep_pub = rt.publisher(keys.session_planner_reply(sid), block=True)
+        self.planner = PlannerClient(session=rt.session, timeout=cfg.planner_timeout_s)
+        deadline = time.monotonic() + cfg.startup_timeout_s
+        self.road_map = self._retry("map", self._fetch_map, deadline)
+        route = self._retry("route", self._fetch_route, deadline)
+        if self.road_map is None or route is None:
+            return rt.stop_reason or "stopped during start-up"
+        if route.session not in ("", sid):
+            log.warning("route names session %r, expected %r", route.session, sid)
+        self.core = PipelineCore(self.road_map, route, cfg)
+        log.info("route: %d points, %.0f m, %d lane changes", len(route.x), route.length, len(self.core.model.changes))
+        rt.subscribe(keys.session_ground_truth(sid), GroundTruth, self._on_ground_truth)
+        worker = threading.Thread(target=self._work, name="pipeline-worker", daemon=True)
+        worker.start()
+        token = rt.declare_alive()
+        log.info("planning for session %s, alive at %s", sid, token)
+
+        def report() -> None:
+            log.info("frames %s, skipped %d", self.counts, self._latest.skipped)
+
+        reason = rt.wait(tick=report, every=cfg.stats_interval)
+        worker.join(timeout=max(2.0, cfg.planner_timeout_s + 1.0))
+        log.info("stopping (%s): %s", reason, self.counts)
+        return reason
+
+
+def main(config: PipelineConfig) -> int:
+    """Run the pipeline for `config.session` until SIGTERM / SIGINT or the session finishes; the exit code."""
+    setup_logging(config.log_level, service=SERVICE, instance=config.instance)
+    runtime = bus.ServiceRuntime(
+        SERVICE, config.instance, connect=config.connect or None, connect_timeout=config.connect_timeout
+    )
+    with runtime as rt:
+        try:
+            Pipeline(config, rt).run()
+        except TimeoutError as exc:
+            log.error("%s", exc)
+            return 1
+    return 0

@@ -1,0 +1,1 @@
+"""Unit tests of the planner's pipeline mode (services.planner.pipeline)."""
