@@ -22,11 +22,11 @@ from paas import bus
 from paas.log import setup_logging
 from paas.maps import RoadMap, parse_xodr
 from schemas import keys
-from schemas.planner import PlanReply
 from schemas.session import AgentCommand, GroundTruth, MapReply, MapRequest, Route, Tick
-from services.planner.client import PlannerClient, PlannerError
+from services.planner.client import PlannerClient
+from services.planner.pipeline.agent import PipelineAgent
 from services.planner.pipeline.config import SERVICE, PipelineConfig
-from services.planner.pipeline.core import PipelineCore, SafeStop, fallback_command
+from services.planner.pipeline.core import PipelineCore
 
 log = logging.getLogger("paas.pipeline")
 
@@ -72,7 +72,7 @@ class Pipeline:
         self._latest = _Latest()
         self.core: PipelineCore | None = None
         self.road_map: RoadMap | None = None
-        self.counts = {"frames": 0, "planned": 0, "fallback": 0, "safe_stop": 0, "errors": 0}
+        self.agent: PipelineAgent | None = None
 
     # -- callbacks (Zenoh threads: never block) --------------------------------------------
     def _on_tick(self, tick: Tick) -> None:
@@ -128,64 +128,20 @@ class Pipeline:
     # -- per frame -----------------------------------------------------------------------------
     def handle(self, gt: GroundTruth) -> AgentCommand:
         """One frame: request, plan, command (published); returns the command sent."""
-        cfg = self.config
-        self.counts["frames"] += 1
-        core = self.core
         if self._route_new.is_set():
             self._route_new.clear()
             route = self._route
-            if route is not None and route != core.route:
+            if route is not None and route != self.core.route:
                 log.info("route changed: %d points, %.0f m", len(route.x), route.length)
-                core = self.core = PipelineCore(self.road_map, route, cfg)
-        try:
-            request = core.step(gt, now=self.clock)
-        except Exception as exc:  # the core must never silence the agent
-            log.exception("pipeline core failed on tick %d", gt.tick)
-            self.counts["errors"] += 1
-            return self._brake(gt, f"pipeline error: {type(exc).__name__}: {exc}")
-        if isinstance(request, SafeStop):
-            self.counts["safe_stop"] += 1
-            core.observe_reply(None)
-            return self._brake(gt, f"{request.reason}: {request.detail}")
-        self.req_pub.put(request)
-        note = ""
-        reply: PlanReply | None = None
-        try:
-            reply = self.planner.plan(request, timeout=cfg.planner_timeout_s)
-        except PlannerError as exc:
-            note = f"planner: {type(exc).__name__}: {exc}"
-        if reply is not None:
-            self.rep_pub.put(reply)
-            if reply.request_id != request.request_id:
-                note, reply = f"planner answered {reply.request_id!r} for {request.request_id!r}", None
-            elif reply.status == "error" or reply.trajectory is None:
-                err = reply.error
-                note, reply = f"planner error: {err.code}: {err.message}" if err else "planner error", None
-        if reply is None:
-            core.observe_reply(None)
-            return self._brake(gt, note)
-        core.observe_reply(reply)
-        self.counts["planned" if reply.status == "ok" else "fallback"] += 1
-        command = AgentCommand(
-            session=self.sid,
-            tick=gt.tick,
-            stamp=gt.stamp,
-            trajectory=reply.trajectory,
-            status=reply.status,
-            mode=reply.mode,
-            source="planner",
-            note="" if reply.status == "ok" else "planner fallback",
-        )
+                self.core = PipelineCore(self.road_map, route, self.config)
+                self.agent.core = self.core
+        command = self.agent(gt, now=self.clock)
         self.cmd_pub.put(command)
         return command
 
-    def _brake(self, gt: GroundTruth, note: str) -> AgentCommand:
-        self.counts["fallback"] += 1
-        if self.counts["fallback"] & (self.counts["fallback"] - 1) == 0:
-            log.warning("tick %d: braking fallback (%s)", gt.tick, note)
-        command = fallback_command(self.sid, gt.tick, gt.stamp, gt.ego, note, decel=self.config.fallback_decel)
-        self.cmd_pub.put(command)
-        return command
+    @property
+    def counts(self) -> dict[str, int]:
+        return self.agent.counts if self.agent is not None else dict.fromkeys(("frames", "planned", "fallback"), 0)
 
     def _work(self) -> None:
         while not self.rt.stopping:
@@ -215,6 +171,13 @@ class Pipeline:
         if route.session not in ("", sid):
             log.warning("route names session %r, expected %r", route.session, sid)
         self.core = PipelineCore(self.road_map, route, cfg)
+        self.agent = PipelineAgent(
+            self.core,
+            lambda request: self.planner.plan(request, timeout=cfg.planner_timeout_s),
+            fallback_decel=cfg.fallback_decel,
+            on_request=self.req_pub.put,
+            on_reply=self.rep_pub.put,
+        )
         log.info("route: %d points, %.0f m, %d lane changes", len(route.x), route.length, len(self.core.model.changes))
         rt.subscribe(keys.session_ground_truth(sid), GroundTruth, self._on_ground_truth)
         worker = threading.Thread(target=self._work, name="pipeline-worker", daemon=True)

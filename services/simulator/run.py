@@ -1,0 +1,88 @@
+"""One scenario run without the bus: the world, its Leaderboard scorer, and the session's messages.
+
+`SimRun` is what the simulator service publishes and consumes, as plain calls: the Tick, the
+GroundTruth, the Route and the map text out; an AgentCommand in per tick. `run_in_process` closes
+the loop with an in-process agent (the planner pipeline + the planner core, or the baseline lane
+follower), for tests and quick evaluations; the service (`service.py`) runs the same loop over Zenoh.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+from schemas.session import AgentCommand, GroundTruth, Metrics, Route, Tick
+from services.simulator.scoring.keeper import ScoreKeeper
+from services.simulator.world.network import town_path
+from services.simulator.world.scenario import Scenario
+from services.simulator.world.world import DT, World
+
+
+class SimRun:
+    """A scenario with one seed: step it with agent commands, read its messages and its score."""
+
+    def __init__(self, scenario: Scenario, seed: int | None = None, session: str = "local") -> None:
+        self.scenario = scenario
+        self.seed = scenario.seed if seed is None else int(seed)
+        self.session = session
+        self.world = World(scenario, seed=self.seed, session=session)
+        self.route: Route = self.world.route_message(session)
+        self.keeper = ScoreKeeper(
+            self.route, self.world.roadmap, scenario=scenario.name, seed=self.seed, session=session,
+            timeout_s=scenario.timeout,
+        )
+        self._gt = self.world.ground_truth(session)
+        self.keeper.update(self._gt)
+
+    @property
+    def tick_index(self) -> int:
+        return self.world.tick
+
+    @property
+    def finished(self) -> bool:
+        """The route ended (completed, deviated, blocked or timed out)."""
+        return self.keeper.finished
+
+    def tick(self, lockstep: bool = True) -> Tick:
+        """The clock message of the current tick."""
+        return Tick(
+            session=self.session, tick=self.world.tick, stamp=self.world.time, dt=DT,
+            state="finished" if self.finished else "running", lockstep=lockstep,
+        )
+
+    def ground_truth(self) -> GroundTruth:
+        """The world at the current tick."""
+        return self._gt
+
+    def map_text(self) -> str:
+        """The OpenDRIVE text of the scenario's town (what the map queryable serves)."""
+        return town_path(self.scenario.town).read_text()
+
+    def advance(self, command: AgentCommand | None, *, late: bool = False) -> GroundTruth:
+        """Simulate one tick following `command` (None: keep the last one); score the new frame."""
+        if late:
+            self.keeper.record_late_tick()
+        self.world.step(DT, command)
+        self._gt = self.world.ground_truth(self.session)
+        self.keeper.update(self._gt)
+        return self._gt
+
+    def metrics(self) -> Metrics:
+        """Running (or, once finished, final) scores."""
+        return self.keeper.metrics()
+
+
+Agent = Callable[[GroundTruth], AgentCommand | None]
+"""An agent maps the tick's ground truth to its command (None: keep following the last one)."""
+
+
+def run_in_process(run: SimRun, agent: Agent, *, max_ticks: int | None = None) -> Metrics:
+    """Lockstep loop with an in-process agent until the route ends; the final Metrics."""
+    limit = max_ticks if max_ticks is not None else int(run.scenario.timeout / DT) + 1
+    t0 = time.perf_counter()
+    while not run.finished and run.tick_index < limit:
+        command = agent(run.ground_truth())
+        run.advance(command)
+    m = run.metrics()
+    m.wall_time = time.perf_counter() - t0
+    return m
