@@ -197,6 +197,9 @@ class PlanStats(Struct, kw_only=True):
     stage_ms: Annotated[dict[str, float], M(description="compute time per planning stage, ms")] = {}
     skipped_offsets: Annotated[int, M(description="lateral offsets not sampled where 1 - kappa d < 0.2")] = 0
     lead_id: str | int | None = None
+    followers: Annotated[
+        list[str], M(description="ids of vehicles behind in the ego's lane, left to keep their gap")
+    ] = []
     active_stop: Annotated[float | None, M(description="distance from the front bumper to the active stop, m")] = None
 
 

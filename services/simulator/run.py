@@ -28,7 +28,11 @@ class SimRun:
         self.world = World(scenario, seed=self.seed, session=session)
         self.route: Route = self.world.route_message(session)
         self.keeper = ScoreKeeper(
-            self.route, self.world.roadmap, scenario=scenario.name, seed=self.seed, session=session,
+            self.route,
+            self.world.roadmap,
+            scenario=scenario.name,
+            seed=self.seed,
+            session=session,
             timeout_s=scenario.timeout,
         )
         self._gt = self.world.ground_truth(session)
@@ -46,8 +50,12 @@ class SimRun:
     def tick(self, lockstep: bool = True) -> Tick:
         """The clock message of the current tick."""
         return Tick(
-            session=self.session, tick=self.world.tick, stamp=self.world.time, dt=DT,
-            state="finished" if self.finished else "running", lockstep=lockstep,
+            session=self.session,
+            tick=self.world.tick,
+            stamp=self.world.time,
+            dt=DT,
+            state="finished" if self.finished else "running",
+            lockstep=lockstep,
         )
 
     def ground_truth(self) -> GroundTruth:

@@ -107,6 +107,7 @@ class PlannerParams:
     k_risk: float = 50.0  # cost per unit probability of overlapping an unlikely hypothesis
     disks: int = 3  # ego/vehicle disk model: 3 or 5
     collision_margin: float = 0.2  # extra clearance added to every disk radius (m)
+    ignore_followers: bool = True  # vehicles behind in the ego's lane keep their own gap (see planner)
     corridor_margin: float = 0.3  # lateral margin for "in the same corridor" tests (m)
     stop_ignore_distance: float = 3.0  # stops farther than this off the path are ignored (m)
     stop_behind_tolerance: float = 1.0  # a stop up to this far behind the front bumper still holds (m)

@@ -111,13 +111,14 @@ class _Context:
         self.stats.stitched = stitched
         self._mark("reference_line")
         self.low_speed = start.v < p.low_speed
-        tracks = build_tracks(req.obstacles, self.t, p_min=p.p_min, disks=p.disks)
-        self.tracks = tracks
+        self.tracks = build_tracks(req.obstacles, self.t, p_min=p.p_min, disks=p.disks)
+        self._project_tracks()
+        if p.ignore_followers:
+            self.tracks = self._without_followers(self.tracks)
         ox, oy = float(start.x), float(start.y)
         self.origin = (ox, oy)
         self.ref_local = self.ref.view(ox, oy)
-        self.tracks_local = dataclasses.replace(tracks, x=tracks.x - ox, y=tracks.y - oy)
-        self._project_tracks()
+        self.tracks_local = dataclasses.replace(self.tracks, x=self.tracks.x - ox, y=self.tracks.y - oy)
         self._mark("obstacles")
         stop_s = self._active_stop()
         v_target = self._target_speed()
@@ -137,13 +138,13 @@ class _Context:
         if lead is not None:
             m, fn = lead
             dl = self.track_d[m, 0]
-            half = 0.5 * (self.ego_wid + tracks.width[m])
+            half = 0.5 * (self.ego_wid + self.tracks.width[m])
             lat = offsets[np.abs(offsets - dl) < half]
             if lat.size == 0:
                 lat = offsets[[int(np.argmin(np.abs(offsets - dl)))]]
-            gap = sp.D0 + 0.5 * (self.ego_len + tracks.length[m])
+            gap = sp.D0 + 0.5 * (self.ego_len + self.tracks.length[m])
             lattice.following(lon, st, fn, gap, sp.tau, self.horizons, req.options.stop_offsets, dv, lat)
-            self.stats.lead_id = tracks.ids[int(tracks.obstacle[m])]
+            self.stats.lead_id = self.tracks.ids[int(self.tracks.obstacle[m])]
         if req.target_lane is not None:
             pv, fv, gpv, gfv = self._merge_gap()
             lattice.merging(
@@ -194,6 +195,27 @@ class _Context:
         rh = self.ref.sample(s0)[2]
         speed0 = np.hypot(tr.x[:, 1] - tr.x[:, 0], tr.y[:, 1] - tr.y[:, 0]) / self.dt
         self.track_along = np.isfinite(self.track_s[:, 0]) & ((speed0 <= 0.5) | (np.cos(tr.yaw[:, 0] - rh) >= 0.5))
+
+    def _without_followers(self, tracks: Tracks) -> Tracks:
+        """Drop from the collision check the vehicles behind the ego in its own lane, moving its way.
+
+        They follow the ego and keep their own gap (IDM in the simulator, the driver in reality); a
+        constant-velocity guess of a follower closing in would otherwise make every candidate of a
+        stopped ego collide. Their hypotheses become neither hard constraints nor risk; their ids are
+        reported in stats.followers.
+        """
+        st = self.st
+        s0, d0 = self.track_s[:, 0], self.track_d[:, 0]
+        half = 0.5 * (self.ego_wid + tracks.width) + self.p.corridor_margin
+        with np.errstate(invalid="ignore"):
+            behind = s0 + 0.5 * tracks.length < st.s - 0.5 * self.ego_len + 0.5
+            follower = self.track_along & behind & (np.abs(d0 - st.d) < half) & (tracks.kind != "pedestrian")
+        self.stats.followers = sorted({str(tracks.ids[int(o)]) for o in tracks.obstacle[follower]})
+        if not np.any(follower):
+            return tracks
+        return dataclasses.replace(
+            tracks, hard=tracks.hard & ~follower, probability=np.where(follower, 0.0, tracks.probability)
+        )
 
     def _active_stop(self) -> float | None:
         """Arc length of the nearest active stop point for the front bumper, or None."""

@@ -33,7 +33,7 @@ of the request is made of, and why:
   per sign on the route: approach (a `stop_sign` stop at the line) -> waiting once the ego stands
   (v < `stop_speed`) within `stop_sign_near_m` of the line -> released after `stop_sign_wait_s` when
   no moving road user is within `conflict_radius_m` of the route's path through the junction (or
-  standing on it), or after `stop_sign_give_up_s`. The `goal` stop sits at the route's end.
+  standing on it), or after `stop_sign_give_up_s`. The `goal` stop sits just past the route's end (front bumper half a length + 1 m beyond it).
 * **obstacles**: `GroundTruth.actors` within `obstacle_radius_m`, nearest first, constant velocity
   (no hypotheses) unless a prediction set is given and fresh (sim time, `max_prediction_age_s`); its
   samples are re-timed to start at the request's stamp.
@@ -78,6 +78,7 @@ from schemas.session import Actor, AgentCommand, EgoTruth, GroundTruth, Route, T
 DEFAULT_LANE_WIDTH = 3.5  # m, where neither the route nor the map gives one
 MIN_BOUND = 0.1  # m, smallest |road bound| sent (the planner wants left > 0 > right)
 STOP_BEHIND_TOLERANCE = 1.0  # m, a stop this far behind the front bumper still holds (as in the planner)
+GOAL_OVERSHOOT_M = 1.0  # m, the goal stop lies this far past the route end plus half the ego length
 LIGHT_STOPS = {"red": "red_light", "yellow": "yellow_light"}
 
 
@@ -118,6 +119,12 @@ class CoreConfig:
     )
     pass_lookahead_m: float = field(
         default=40.0, metadata=about("blocking obstacles this far ahead count, m", positive)
+    )
+    parked_after_s: float = field(
+        default=4.0, metadata=about("a vehicle standing this long with no stop ahead counts as parked, s", positive)
+    )
+    queue_gap_m: float = field(
+        default=25.0, metadata=about("a standing vehicle this close before a stop is queued, not parked, m", positive)
     )
     pass_return_m: float = field(
         default=20.0, metadata=about("opposite lane offered this far past it, m", at_least(0.0))
@@ -601,6 +608,9 @@ class PipelineCore:
         self._previous: Trajectory | None = None
         self._last_stamp: float | None = None
         self._signs = {sign.id: _SignState() for sign in self.model.stop_signs}
+        self._standing: dict[str, float] = {}
+        self._pass: tuple[str, float] | None = None  # (blocker id, route s up to which the pass stays open)
+        self._now = 0.0
         self.explain: dict = {}
 
     # -- bookkeeping -------------------------------------------------------------------------
@@ -670,8 +680,9 @@ class PipelineCore:
         s_front = s_e + 0.5 * ego.length
         ps, px, py, left, right = self._reference(s_e - cfg.path_behind_m, s_to, off)
 
-        passing = self._passing(gt.actors, ps, px, py, left, s_front)
+        self._update_standing(gt)
         stops = self._stops(gt, light_states, s_e, s_front, s_to, off)
+        passing = self._passing(gt.actors, ps, px, py, left, s_front, [s for _, s in stops])
         target = self._target_lane(s_e)
         limit = float(np.interp(s_e, m.s, m.speed_limit)) if m.speed_limit.size else math.nan
         desired = min(limit, cfg.speed_cap) if math.isfinite(limit) and limit > 0 else cfg.speed_cap
@@ -801,10 +812,28 @@ class PipelineCore:
         g, x, y, left, right = g[keep], x[keep], y[keep], left[keep], right[keep]
         return g, x, y, np.maximum(left, MIN_BOUND), np.minimum(right, -MIN_BOUND)
 
-    def _passing(self, actors: Sequence[Actor], ps, px, py, left: np.ndarray, s_front: float) -> str | None:
+    def _update_standing(self, gt: GroundTruth) -> None:
+        """Since when each actor has been standing still (sim time); moving actors are forgotten."""
+        still = {a.id for a in gt.actors if abs(a.v) < self.config.stop_speed}
+        self._standing = {i: self._standing.get(i, gt.stamp) for i in still}
+        self._now = gt.stamp
+
+    def _blocks_as_parked(self, a: Actor, s_a: float, stop_s: Sequence[float]) -> bool:
+        """A vehicle counts as a standing obstacle once it stood `parked_after_s` with no stop ahead of it
+        within `queue_gap_m` (a car waiting at a light or a sign is a queue, never passed)."""
+        cfg = self.config
+        if a.kind != "vehicle" or self._now - self._standing.get(a.id, self._now) < cfg.parked_after_s:
+            return False
+        return not any(0.0 <= s - s_a <= cfg.queue_gap_m for s in stop_s)
+
+    def _passing(
+        self, actors: Sequence[Actor], ps, px, py, left: np.ndarray, s_front: float, stop_s: Sequence[float] = ()
+    ) -> str | None:
         """Open the opposite lane (left bound, in place) when a standing obstacle blocks the lane ahead."""
         cfg, m = self.config, self.model
-        candidates = [a for a in actors if a.kind in cfg.pass_kinds and abs(a.v) < cfg.stop_speed]
+        candidates = [
+            a for a in actors if abs(a.v) < cfg.stop_speed and (a.kind in cfg.pass_kinds or a.kind == "vehicle")
+        ]
         if not candidates:
             return None
         ax, ay = px[:-1], py[:-1]
@@ -820,6 +849,8 @@ class PipelineCore:
             s_a = float(ps[k] + t[k] * (ps[k + 1] - ps[k]))
             if not 0.0 < s_a - s_front <= cfg.pass_lookahead_m:
                 continue
+            if a.kind not in cfg.pass_kinds and not self._blocks_as_parked(a, s_a, stop_s):
+                continue
             seg_h = math.atan2(dy[k], dx[k])
             d_a = -math.sin(seg_h) * (a.x - px[k]) + math.cos(seg_h) * (a.y - py[k])
             rel = a.yaw - seg_h
@@ -829,8 +860,15 @@ class PipelineCore:
                 end = s_a + 0.5 * max(a.length, a.width) + cfg.pass_return_m
                 if end > reach:
                     blocker, reach = a.id, end
+        # Keep a pass open until the ego is past it, even once the blocker is no longer ahead.
+        if blocker is None and self._pass is not None and s_front < self._pass[1]:
+            blocker, reach = self._pass
         if blocker is None:
+            self._pass = None
             return None
+        if self._pass is None or self._pass[0] != blocker or reach > self._pass[1]:
+            self._pass = (blocker, reach)
+        blocker, reach = self._pass
         opp = np.interp(np.clip(ps, 0.0, m.length), m.s, m.opposite)
         zone = (ps <= reach) & (opp > 0.0)
         left[zone] += opp[zone]
@@ -856,8 +894,11 @@ class PipelineCore:
                 found.append((s_line, kind))
         for s_line in self._stop_sign_lines(gt, s_e, s_front, s_to):
             found.append((s_line, "stop_sign"))
-        if m.length <= s_to and ahead(m.length):
-            found.append((m.length, "goal"))
+        # The goal holds the front bumper just past the route's end, so the ego's centre reaches it
+        # (the Leaderboard completes a route at > 99 % within 10 m of its end).
+        s_goal = m.length + 0.5 * gt.ego.length + GOAL_OVERSHOOT_M
+        if s_goal <= s_to and ahead(s_goal):
+            found.append((s_goal, "goal"))
         unique = sorted(set((round(s, 3), k) for s, k in found))
         if not unique:
             return []

@@ -95,7 +95,9 @@ def test_path_extends_straight_past_the_route_end_with_a_goal_stop(core, route):
     req = core.step(sc.frame(sc.ego_at(route, route.length - 20.0, v=5.0)))
     goals = [st for st in req.stops if st.kind == "goal"]
     assert len(goals) == 1
-    assert math.hypot(goals[0].x - route.x[-1], goals[0].y - route.y[-1]) < 0.05
+    # Half the ego length + 1 m past the route end, on the straight extension.
+    past = math.hypot(goals[0].x - route.x[-1], goals[0].y - route.y[-1])
+    assert abs(past - (0.5 * 4.5 + 1.0)) < 0.05
     xy = sc.path_xy(req)
     end_heading = math.atan2(route.y[-1] - route.y[-2], route.x[-1] - route.x[-2])
     beyond = xy[np.hypot(xy[:, 0] - route.x[-1], xy[:, 1] - route.y[-1]).argmin() :]
