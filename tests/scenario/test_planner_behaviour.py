@@ -202,3 +202,16 @@ def test_short_stop_is_planned_not_a_fallback(planner):
     rep = planner.plan(straight_request(v=5.0, stops=[(5.0 + 2.25 + 7.5, 0.0, "red_light")]))
     assert rep.status == "ok" and rep.mode == "stopping"
     assert max(rep.trajectory.x) + 2.25 <= 5.0 + 2.25 + 7.5 + 0.05
+
+
+def test_follower_closing_in_does_not_force_a_fallback(planner):
+    # Waiting at a red light with a car coming up behind in the same lane: the follower keeps its gap.
+    follower = vehicle(PATH_X, PATH_Y, 0.0, 0.0, 8.0, "follower")
+    req = straight_request(v=0.0, obstacles=[follower], stops=[(5.0 + 2.25 + 0.5, 0.0, "red_light")], left=1.75)
+    rep = planner.plan(req)
+    assert rep.status == "ok" and rep.stats.followers == ["follower"]
+    assert "collision:follower" not in rep.stats.rejected
+    # A car in the next lane coming up behind is not a follower: it still constrains a lane change.
+    beside = vehicle(PATH_X, PATH_Y, 0.0, 3.5, 12.0, "overtaker")
+    rep = planner.plan(straight_request(v=8.0, obstacles=[beside], left=5.25))
+    assert rep.stats.followers == [] and rep.stats.rejected.get("collision:overtaker", 0) > 0
