@@ -27,6 +27,9 @@ COMMANDS = {
     "demo": "paas.demo",
     "map": "paas.maps.cli",
     "pipeline": "services.planner.pipeline.cli",
+    "simulator": "services.simulator.cli",
+    "sim": "services.simulator.cli",
+    "eval": "services.simulator.cli",
 }
 OPTIONAL = {"paas.maps.cli"}
 

@@ -24,6 +24,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--instance", help="instance id (default <hostname>-<pid>)")
     p.add_argument("--planner-timeout", type=float, dest="planner_timeout_s", help="seconds to wait for a plan")
     p.add_argument("--speed-cap", type=float, dest="speed_cap", help="scenario speed cap, m/s")
+    p.add_argument("--agent", choices=("planner", "baseline"), help="planner (default) or the IDM baseline")
     p.add_argument("--log-level", choices=LEVELS)
     p.set_defaults(func=_run)
 
@@ -38,5 +39,6 @@ def _run(args: argparse.Namespace) -> int:
         "planner_timeout_s": args.planner_timeout_s,
         "speed_cap": args.speed_cap,
         "log_level": args.log_level,
+        "agent": args.agent,
     }
     return main(load_config(PipelineConfig, SERVICE, file=args.config, overrides=overrides))

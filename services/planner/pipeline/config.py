@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import field
+from typing import Literal
 
 from paas import bus
 from paas.config import about, at_least, each, positive, validator
@@ -48,6 +49,9 @@ class PipelineConfig(CoreConfig):
     )
     exit_when_finished: bool = field(
         default=True, metadata=about("stop when the session clock reports state 'finished'")
+    )
+    agent: Literal["planner", "baseline"] = field(
+        default="planner", metadata=about("who plans: the lattice planner service, or the IDM lane-follower baseline")
     )
     log_level: LogLevel = field(default="info", metadata=about("log level"))
     stats_interval: float = field(default=10.0, metadata=about("seconds between progress log lines", positive))

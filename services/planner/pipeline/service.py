@@ -25,6 +25,7 @@ from schemas import keys
 from schemas.session import AgentCommand, GroundTruth, MapReply, MapRequest, Route, Tick
 from services.planner.client import PlannerClient
 from services.planner.pipeline.agent import PipelineAgent
+from services.planner.pipeline.baseline import baseline_plan
 from services.planner.pipeline.config import SERVICE, PipelineConfig
 from services.planner.pipeline.core import PipelineCore
 
@@ -171,9 +172,14 @@ class Pipeline:
         if route.session not in ("", sid):
             log.warning("route names session %r, expected %r", route.session, sid)
         self.core = PipelineCore(self.road_map, route, cfg)
+        plan = (
+            baseline_plan
+            if cfg.agent == "baseline"
+            else (lambda request: self.planner.plan(request, timeout=cfg.planner_timeout_s))
+        )
         self.agent = PipelineAgent(
             self.core,
-            lambda request: self.planner.plan(request, timeout=cfg.planner_timeout_s),
+            plan,
             fallback_decel=cfg.fallback_decel,
             on_request=self.req_pub.put,
             on_reply=self.rep_pub.put,

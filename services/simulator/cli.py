@@ -1,0 +1,63 @@
+"""Simulator sub-commands: `paas simulator` (the service), `paas sim SCENARIO` (one run), `paas eval` (the suite)."""
+
+from __future__ import annotations
+
+import argparse
+
+from paas import cli_args
+from paas.config import load_config
+from paas.log import LEVELS
+from services.simulator.config import SERVICE, SimulatorConfig
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add `simulator`, `sim` and `eval`."""
+    p = subparsers.add_parser("simulator", help="serve one scenario run on a session (the service)")
+    p.add_argument("--scenario", help="scenario file (YAML)")
+    p.add_argument("--session", help="session id")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--realtime", action="store_true", help="real-time mode instead of lockstep")
+    p.add_argument("--agent-deadline", type=float, dest="agent_deadline_s", help="lockstep deadline, s (0: none)")
+    p.add_argument("--results", help="write the final metrics as JSON here")
+    p.add_argument("--instance")
+    p.add_argument("--log-level", choices=LEVELS)
+    cli_args.add_zenoh_args(p)
+    cli_args.add_config_arg(p, SERVICE)
+    p.set_defaults(func=_run_service)
+
+    for name, helptext in (
+        ("sim", "run one scenario closed loop and print its scores"),
+        ("eval", "run the scenario suite (every seed) and print the Leaderboard table"),
+    ):
+        q = subparsers.add_parser(name, help=helptext)
+        q.add_argument("scenarios", nargs="*" if name == "eval" else 1, help="scenario names or files")
+        q.add_argument("--seeds", type=int, nargs="+", help="seeds (default: each scenario's own)")
+        q.add_argument(
+            "--agent", choices=("planner", "baseline", "both"), default="planner" if name == "sim" else "both"
+        )
+        q.add_argument("--in-process", action="store_true", help="run without the bus (same cores, no processes)")
+        q.add_argument("--json", dest="json_out", help="write the Leaderboard results JSON here")
+        q.set_defaults(func=_run_eval)
+
+
+def _run_service(args: argparse.Namespace) -> int:
+    from services.simulator.service import main
+
+    overrides = {
+        "scenario": args.scenario,
+        "session": args.session,
+        "seed": args.seed,
+        "connect": args.connect,
+        "instance": args.instance,
+        "log_level": args.log_level,
+        "agent_deadline_s": args.agent_deadline_s,
+        "results": args.results,
+        "lockstep": False if args.realtime else None,
+    }
+    return main(load_config(SimulatorConfig, SERVICE, file=args.config, overrides=overrides))
+
+
+def _run_eval(args: argparse.Namespace) -> int:
+    from services.simulator.evaluation import main
+
+    return main(args)

@@ -1,0 +1,55 @@
+"""Settings of the simulator service (`paas simulator`), loaded by paas.config (env prefix PAAS_SIMULATOR_)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import field
+
+from paas import bus
+from paas.config import about, at_least, each, positive, validator
+from paas.log import LogLevel
+from schemas import keys
+
+SERVICE = "simulator"
+
+
+def _check_instance(value: str) -> None:
+    keys.alive(SERVICE, value)
+
+
+def _check_session(value: str) -> None:
+    keys.session(value)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class SimulatorConfig:
+    """One scenario run served on one session."""
+
+    scenario: str = field(metadata=about("scenario file (YAML), e.g. scenarios/red_light_queue.yaml"))
+    session: str = field(metadata=about("session id (keys paas/session/<id>/...)", validator(_check_session)))
+    seed: int | None = field(default=None, metadata=about("random seed (default: the scenario's first seed)"))
+    connect: list[str] = field(
+        default_factory=list,
+        metadata=about(
+            f"router endpoints (empty: ${bus.CONNECT_ENV} or {bus.DEFAULT_CONNECT})", each(bus.check_endpoint)
+        ),
+    )
+    instance: str = field(
+        default_factory=bus.default_instance, metadata=about("instance id", validator(_check_instance))
+    )
+    connect_timeout: float = field(default=10.0, metadata=about("seconds to keep retrying the router", at_least(0.0)))
+    lockstep: bool = field(default=True, metadata=about("wait for the agent's answer to each tick (else real time)"))
+    agent_deadline_s: float = field(
+        default=2.0,
+        metadata=about(
+            "lockstep: wall seconds to wait for a tick's answer (0: wait forever), then count it late", at_least(0.0)
+        ),
+    )
+    agent_service: str = field(default="pipeline", metadata=about("liveliness name of the agent to wait for"))
+    startup_timeout_s: float = field(
+        default=60.0, metadata=about("wait this long for the agent's liveliness token before starting", positive)
+    )
+    realtime_factor: float = field(default=1.0, metadata=about("real-time mode: sim seconds per wall second", positive))
+    metrics_period_s: float = field(default=1.0, metadata=about("sim seconds between running metrics", positive))
+    results: str = field(default="", metadata=about("write the final metrics as JSON to this file (empty: don't)"))
+    log_level: LogLevel = field(default="info", metadata=about("log level"))

@@ -1,0 +1,161 @@
+"""`paas sim` / `paas eval`: run scenarios closed loop and print the CARLA Leaderboard table.
+
+Over the bus (default): one router and one planner for the whole evaluation; per run a simulator
+and a pipeline process on a fresh session id, lockstep; the simulator writes its final Metrics to a
+file this runner reads. `--in-process` runs the same cores (world, scorer, pipeline, planner) in this
+process without the bus: faster, for development. Agents: the lattice planner, and the baseline lane
+follower with IDM (no planner) so the table compares.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+import uuid
+from pathlib import Path
+
+import msgspec
+
+from schemas.session import Metrics
+from services.simulator.scoring.report import format_table, results_json
+from services.simulator.world.scenario import SCENARIO_DIR, Scenario, load_scenario
+
+
+def resolve(names: list[str]) -> list[tuple[Path, Scenario]]:
+    """Scenario names (scenarios/<name>.yaml) or paths; every scenario of the suite when empty."""
+    paths = [Path(n) if n.endswith((".yaml", ".yml")) else Path(SCENARIO_DIR) / f"{n}.yaml" for n in names]
+    if not paths:
+        paths = sorted(Path(SCENARIO_DIR).glob("*.yaml"))
+    return [(p, load_scenario(p)) for p in paths]
+
+
+def run_in_process(scenario: Scenario, seed: int, agent: str) -> Metrics:
+    """One run with the cores in this process (no bus)."""
+    from services.planner.core.planner import Planner
+    from services.planner.pipeline.agent import PipelineAgent
+    from services.planner.pipeline.baseline import baseline_plan
+    from services.planner.pipeline.core import CoreConfig, PipelineCore
+    from services.simulator.run import SimRun
+    from services.simulator.run import run_in_process as loop
+
+    run = SimRun(scenario, seed, session=f"local-{seed}")
+    core = PipelineCore(run.world.roadmap, run.route, CoreConfig(speed_cap=scenario.speed_cap))
+    plan = baseline_plan if agent == "baseline" else Planner().plan
+    return loop(run, PipelineAgent(core, plan))
+
+
+def run_on_bus(endpoint: str, path: Path, scenario: Scenario, seed: int, agent: str, timeout: float) -> Metrics:
+    """One run as real processes on the router at `endpoint`: a simulator and a pipeline on a new session."""
+    from paas.launcher import ServiceProcess, paas_command
+
+    sid = f"{scenario.name.replace('_', '-')}-s{seed}-{uuid.uuid4().hex[:6]}"
+    with tempfile.TemporaryDirectory(prefix="paas-eval-") as tmp:
+        results = Path(tmp) / "metrics.json"
+        sim = ServiceProcess(
+            f"simulator-{sid}",
+            paas_command(
+                "simulator",
+                "--scenario",
+                str(path),
+                "--session",
+                sid,
+                "--seed",
+                str(seed),
+                "--connect",
+                endpoint,
+                "--results",
+                str(results),
+                "--log-level",
+                "warning",
+            ),
+        )
+        pipe = ServiceProcess(
+            f"pipeline-{sid}",
+            paas_command(
+                "pipeline",
+                "--session",
+                sid,
+                "--connect",
+                endpoint,
+                "--agent",
+                agent,
+                "--speed-cap",
+                str(scenario.speed_cap),
+                "--log-level",
+                "warning",
+            ),
+        )
+        try:
+            sim.proc.wait(timeout=timeout)
+        finally:
+            pipe.stop()
+            sim.stop()
+        if not results.exists():
+            raise RuntimeError(f"{sid}: the simulator wrote no results:\n{sim.log()[-4000:]}\n{pipe.log()[-4000:]}")
+        metrics = msgspec.convert(json.loads(results.read_text()), Metrics)
+        sim.cleanup()
+        pipe.cleanup()
+        return metrics
+
+
+def evaluate(runs, agents, *, in_process: bool, progress=sys.stderr) -> dict[str, list[Metrics]]:
+    """Every (scenario, seed) for every agent; metrics per agent, in run order."""
+    from contextlib import nullcontext
+
+    from paas.launcher import running_services
+
+    results: dict[str, list[Metrics]] = {a: [] for a in agents}
+    total = sum(len(seeds) for _, _, seeds in runs) * len(agents)
+    done, t0 = 0, time.perf_counter()
+    with nullcontext() if in_process else running_services(planners=1) as stack:
+        for agent in agents:
+            for path, scenario, seeds in runs:
+                for seed in seeds:
+                    t = time.perf_counter()
+                    if in_process:
+                        m = run_in_process(scenario, seed, agent)
+                    else:
+                        m = run_on_bus(stack.endpoint, path, scenario, seed, agent, timeout=scenario.timeout * 10 + 60)
+                    results[agent].append(m)
+                    done += 1
+                    bar = "#" * round(30 * done / total)
+                    rtf = m.sim_time / m.wall_time if m.wall_time > 0 else float("nan")
+                    print(
+                        f"\r[{bar:<30}] {done}/{total} {agent:<8} {scenario.name} seed {seed}: DS {m.driving_score:5.1f}"
+                        f" ({m.end}, {time.perf_counter() - t:4.1f} s, RTF {rtf:.1f}x)   ",
+                        file=progress,
+                        end="\n" if done == total else "",
+                        flush=True,
+                    )
+    print(f"{total} runs in {time.perf_counter() - t0:.0f} s", file=progress)
+    return results
+
+
+def rtf_table(metrics: list[Metrics]) -> str:
+    """Real-time factor per scenario: sim time / wall time, mean over seeds."""
+    per: dict[str, list[float]] = {}
+    for m in metrics:
+        if m.wall_time > 0:
+            per.setdefault(m.scenario, []).append(m.sim_time / m.wall_time)
+    return "  ".join(f"{k} {sum(v) / len(v):.1f}x" for k, v in sorted(per.items()))
+
+
+def main(args: argparse.Namespace) -> int:
+    runs = [(p, sc, args.seeds or list(sc.seeds)) for p, sc in resolve(list(args.scenarios))]
+    agents = ["planner", "baseline"] if args.agent == "both" else [args.agent]
+    results = evaluate(runs, agents, in_process=args.in_process)
+    for agent, metrics in results.items():
+        print(f"\n== agent: {agent} ({'in process' if args.in_process else 'over Zenoh, lockstep'}) ==")
+        print(format_table(metrics))
+        print(f"real-time factor per scenario: {rtf_table(metrics)}")
+    if args.json_out:
+        out = {
+            agent: results_json(metrics, route_ids=[f"{m.scenario}-seed{m.seed}" for m in metrics])
+            for agent, metrics in results.items()
+        }
+        Path(args.json_out).write_text(json.dumps(out, indent=2))
+        print(f"results JSON: {args.json_out}")
+    return 0

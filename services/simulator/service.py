@@ -1,0 +1,153 @@
+"""The simulator service: one scenario run on one session, served over Zenoh.
+
+Per session `sid` (keys from schemas.keys):
+  queryables  `session_map(sid)` (MapReply: the town's OpenDRIVE text), `session_route(sid)` (Route);
+  out         `session_route(sid)` once at start, `session_clock(sid)` (Tick) and
+              `session_ground_truth(sid)` (GroundTruth) every 0.05 s tick, `session_metrics(sid)` (Metrics,
+              every `metrics_period_s` and the final one), all with CongestionControl.BLOCK;
+  in          `session_agent_trajectory(sid)` (AgentCommand).
+Lockstep (default): tick k+1 is simulated only once the agent's command for tick k arrived or
+`agent_deadline_s` of wall time passed (then the tick counts late and the ego keeps following its last
+trajectory); 0 waits forever, for bit-exact runs. Real-time mode paces ticks on the wall clock and
+never waits. The run starts when the agent's liveliness token appears and ends with the route.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+
+import msgspec
+
+from paas import bus
+from paas.log import setup_logging
+from schemas import keys
+from schemas.common import ErrorInfo
+from schemas.session import AgentCommand, MapReply, Metrics
+from services.simulator.config import SERVICE, SimulatorConfig
+from services.simulator.run import SimRun
+from services.simulator.world.scenario import ScenarioError, load_scenario
+from services.simulator.world.world import DT
+
+log = logging.getLogger("paas.simulator")
+
+
+class CommandBox:
+    """The newest AgentCommand per tick, and a wait for the answer to a given tick."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self._latest: AgentCommand | None = None
+
+    def put(self, command: AgentCommand) -> None:
+        with self._cond:
+            if self._latest is None or command.tick >= self._latest.tick:
+                self._latest = command
+            self._cond.notify_all()
+
+    def wait_for(self, tick: int, timeout: float | None) -> AgentCommand | None:
+        """The command answering `tick` (or a later one); None when `timeout` passed first."""
+        with self._cond:
+            ok = self._cond.wait_for(lambda: self._latest is not None and self._latest.tick >= tick, timeout)
+            return self._latest if ok else None
+
+    def latest(self) -> AgentCommand | None:
+        with self._cond:
+            return self._latest
+
+
+def _wait_for_agent(rt: bus.ServiceRuntime, service: str, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while not rt.stopping and time.monotonic() < deadline:
+        if bus.alive_instances(rt.session, service, timeout=0.5):
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def run_session(run: SimRun, rt: bus.ServiceRuntime, config: SimulatorConfig) -> Metrics:
+    """Serve and step `run` until the route ends or a stop is requested; returns the final metrics."""
+    sid = run.session
+    map_reply = bus.encode(MapReply(town=run.scenario.town, xodr=run.map_text()))
+    route_bytes = bus.encode(run.route)
+
+    def on_error(exc: BaseException) -> bytes:
+        return bus.encode(MapReply(status="error", error=ErrorInfo(code="internal_error", message=str(exc))))
+
+    rt.serve(keys.session_map(sid), lambda _payload: map_reply, on_error)
+    rt.serve(keys.session_route(sid), lambda _payload: route_bytes, on_error)
+    clock = rt.publisher(keys.session_clock(sid), block=True)
+    truth = rt.publisher(keys.session_ground_truth(sid), block=True)
+    metrics_pub = rt.publisher(keys.session_metrics(sid), block=True)
+    rt.publisher(keys.session_route(sid), block=True).put(run.route)
+    box = CommandBox()
+    rt.subscribe(keys.session_agent_trajectory(sid), AgentCommand, box.put)
+    token = rt.declare_alive()
+    log.info(
+        "session %s: %s seed %d, route %.0f m; alive at %s", sid, run.scenario.name, run.seed, run.route.length, token
+    )
+    if not _wait_for_agent(rt, config.agent_service, config.startup_timeout_s):
+        log.error("no %s agent appeared within %g s", config.agent_service, config.startup_timeout_s)
+    deadline = None if config.agent_deadline_s == 0 else config.agent_deadline_s
+    every = max(1, round(config.metrics_period_s / DT))
+    t_wall0 = time.perf_counter()
+    while not run.finished and not rt.stopping:
+        k = run.tick_index
+        clock.put(run.tick(lockstep=config.lockstep))
+        truth.put(run.ground_truth())
+        if config.lockstep:
+            command = box.wait_for(k, deadline)
+            late = command is None
+            if late and run.keeper.late_ticks & (run.keeper.late_ticks + 1) == 0:
+                log.warning(
+                    "tick %d: no agent answer within %g s (late ticks so far %d)",
+                    k,
+                    deadline or 0,
+                    run.keeper.late_ticks + 1,
+                )
+        else:
+            command, late = box.latest(), False
+            pause = t_wall0 + (k + 1) * DT / config.realtime_factor - time.perf_counter()
+            if pause > 0:
+                time.sleep(pause)
+        run.advance(command, late=late)
+        if run.tick_index % every == 0:
+            metrics_pub.put(run.metrics())
+    final = run.metrics()
+    final.wall_time = time.perf_counter() - t_wall0
+    clock.put(run.tick(lockstep=config.lockstep))  # state 'finished' once the route ended
+    metrics_pub.put(final)
+    log.info(
+        "session %s ended (%s): RC %.1f %%, IP %.3f, DS %.1f, %d late ticks, %.1f s sim in %.1f s",
+        sid,
+        final.end,
+        final.route_completion,
+        final.infraction_penalty,
+        final.driving_score,
+        final.late_ticks,
+        final.sim_time,
+        final.wall_time,
+    )
+    return final
+
+
+def main(config: SimulatorConfig) -> int:
+    """Run the scenario on the session until its route ends or SIGTERM / SIGINT; the exit code."""
+    setup_logging(config.log_level, service=SERVICE, instance=config.instance)
+    try:
+        scenario = load_scenario(config.scenario)
+        run = SimRun(scenario, config.seed, session=config.session)
+    except (ScenarioError, FileNotFoundError, OSError) as exc:
+        log.error("%s", exc)
+        return 2
+    runtime = bus.ServiceRuntime(
+        SERVICE, config.instance, connect=config.connect or None, connect_timeout=config.connect_timeout
+    )
+    with runtime as rt:
+        final = run_session(run, rt, config)
+    if config.results:
+        with open(config.results, "w") as f:
+            json.dump(msgspec.to_builtins(final), f, indent=2)
+    return 0

@@ -1,0 +1,726 @@
+"""NPC vehicles: IDM car following along lane-graph routes, with junction rules, lights, signs and scripts.
+
+Every vehicle is a row of state arrays: lane index and distance ``s`` of its box centre along the lane
+(:class:`~services.simulator.world.network.LaneNetwork`), speed, acceleration and a lateral offset
+``d`` from the centreline (driver wander, lane changes, parked offsets).  Its route is a table of the
+next ``K`` lanes with their start distances (``R``, ``RO``); random routes pick a successor at each
+junction (preferring lanes that never dead-end) and are hidden from the agent; a vehicle that still
+reaches a dead end reappears, under a new id, at a free spot away from the ego.  One step is a few
+dozen numpy operations over the whole population (``step``); only lane transitions, respawns and
+scripted events run per vehicle.  ``diag`` keeps the last step's per-vehicle decisions for tools.
+
+Longitudinal model, IDM: ``a = a_max [1 - (v/v0)^4 - (s*/s)^2]`` with ``s* = s0 + v T + v dv /
+(2 sqrt(a_max b))``, taking the most restrictive of three leaders: the nearest vehicle ahead on the
+route's lanes (NPCs and the ego, where their lateral offsets overlap), a standing virtual leader at a
+stop line (red or yellow light, stop sign, junction yield), and the nearest obstacle inside the
+corridor swept by the route ahead (the ego's body as three circles, other NPCs' as two, pedestrians
+as one).  Within 1 m of its minimum gap behind a standing leader a slow vehicle stops instead of
+creeping on.  The desired speed ``v0`` is the lane limit times the driver's factor (or a scripted
+speed), lowered ahead of curves so that lateral acceleration stays near 3 m/s^2.
+
+Lights: a vehicle stops at the stop line on red if it still can (braking <= 6 m/s^2; a vehicle that
+had committed on green then gives its commitment up) and on yellow if it can do so comfortably;
+otherwise it goes.  A vehicle that waited at the line through green (a left turner held by oncoming
+traffic) may still go on yellow when permitted, and on red it *clears* the junction: it then waits
+only for occupants, and occupies the junction itself, so the next phase's traffic yields to it.
+Stop signs: stop (below 0.3 m/s within 4 m of the line for 1 s), then proceed as a yielding approach.
+
+Junction rule (the documented contract, kept simple so that it is robust):
+
+1. A vehicle about to enter a junction connector needs *permission*, re-checked every step until it
+   *commits* (its front within its comfortable stopping distance of the entry, or it can no longer
+   stop).  Committed vehicles and vehicles on a connector *occupy* the junction.
+2. Permission needs (a) room for the whole vehicle behind its leader beyond the connector, or a
+   leader moving off (nobody blocks the box); (b) no occupant on a conflicting connector that has
+   not yet cleared the conflict zone (connectors conflict when their centrelines come within 2.4 m:
+   crossing, merging and diverging paths); (c) no *approacher* with priority on a conflicting
+   connector.  Approachers are the first vehicles of their queues within max(30 m, 4 s) of an
+   entry, not held by a red light or a pending stop; the ego is one while it moves (> 1 m/s), and
+   an occupant once on a connector or within its stopping distance of the entry.
+3. Priority among approachers is a strict total order: the manoeuvre rank (straight 3, right turn 2,
+   left turn 1, minus 3 on approaches with a stop or yield sign), then the earlier arrival, then the
+   lower index.  The top-ranked approacher waits only for occupants, and occupants only for the
+   vehicle ahead, so the rule cannot deadlock except behind a blocked exit.
+4. The corridor check is the safety net behind it: a vehicle brakes for any body in its path; when
+   two vehicles see each other, the one that sees the other nearer (it is ahead) goes on.
+
+Scripted behaviours: ``parked`` (static, optional door zone that widens its box towards the traffic
+side), ``red_light_runner`` (ignores lights, signs, yielding and the ego), ``hard_brake`` (at its
+trigger brakes at ``decel`` to a stop, holds, then drives on), ``cut_in`` (at its trigger changes
+into the adjacent lane over ``duration`` s) and ``waiting`` vehicles that stand still until
+triggered, then set off at their launch speed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from services.simulator.world.lights import GREEN, OFF, RED, YELLOW, LightController
+from services.simulator.world.network import LEFT, NO_SIGN, RIGHT, STOP_SIGN, LaneNetwork
+
+NORMAL, PARKED, RED_RUNNER, HARD_BRAKE, CUT_IN = range(5)
+BEHAVIOURS = {
+    "drive": NORMAL,
+    "parked": PARKED,
+    "red_light_runner": RED_RUNNER,
+    "hard_brake": HARD_BRAKE,
+    "cut_in": CUT_IN,
+}
+K = 8
+INF = math.inf
+_HARD_STOP = 6.0
+_EMERGENCY = 9.0
+
+
+@dataclass(frozen=True)
+class DriverRanges:
+    """Uniform ranges of the per-driver parameters of random NPCs."""
+
+    speed_factor: tuple[float, float] = (0.75, 1.0)
+    time_gap: tuple[float, float] = (1.0, 1.8)
+    min_gap: tuple[float, float] = (1.5, 3.0)
+    accel: tuple[float, float] = (1.5, 2.5)
+    comfortable_decel: tuple[float, float] = (2.5, 3.5)
+    wander: tuple[float, float] = (0.0, 0.15)
+    wander_period: tuple[float, float] = (4.0, 10.0)
+
+
+@dataclass
+class VehicleSpec:
+    """One vehicle to place: lane position, size, behaviour and its planned lanes after ``lane``."""
+
+    id: str
+    lane: int
+    s: float
+    v: float = 0.0
+    d: float = 0.0
+    length: float = 4.5
+    width: float = 1.8
+    height: float = 1.5
+    behaviour: int = NORMAL
+    speed: float | None = None
+    waiting: bool = False
+    launch_speed: float = 0.0
+    decel: float = 6.0
+    hold: float = 2.0
+    side: int = 1
+    duration: float = 2.5
+    door: bool = False
+    door_width: float = 0.9
+    route: list[int] = field(default_factory=list)
+    random_driver: bool = True
+
+
+@dataclass
+class EgoView:
+    """What the NPCs know of the ego: box pose and motion, and where it is on the lane network."""
+
+    x: float
+    y: float
+    yaw: float
+    v: float
+    length: float = 4.5
+    width: float = 1.8
+    lane: int = -1
+    s: float = 0.0
+    d: float = 0.0
+    entry_lane: int = -1
+    entry_dist: float = INF
+
+
+def _smooth(f):
+    f = np.clip(f, 0.0, 1.0)
+    return f * f * (3.0 - 2.0 * f)
+
+
+class Traffic:
+    """The NPC vehicle population (see module doc)."""
+
+    def __init__(
+        self,
+        net: LaneNetwork,
+        rng: np.random.Generator,
+        specs: list[VehicleSpec],
+        *,
+        ranges: DriverRanges | None = None,
+        speed_cap: float | None = None,
+        spawn_pool: np.ndarray | None = None,
+    ) -> None:
+        self.net = net
+        self.spawn_pool = np.nonzero(net.spawnable[net.lane_of_sample])[0] if spawn_pool is None else spawn_pool
+        self.rng = rng
+        self.speed_cap = speed_cap if speed_cap is not None else INF
+        ranges = ranges or DriverRanges()
+        n = len(specs)
+        self.n = n
+        self.ids = [sp.id for sp in specs]
+        self._serial = 0
+        f = lambda attr: np.array([getattr(sp, attr) for sp in specs], dtype=float)  # noqa: E731
+        self.lane = np.array([sp.lane for sp in specs], dtype=np.int64)
+        self.s = f("s")
+        self.v = f("v")
+        self.a = np.zeros(n)
+        self.d_static = f("d")
+        self.length = f("length")
+        self.base_width = f("width")
+        self.width = self.base_width.copy()
+        self.height = f("height")
+        self.behaviour = np.array([sp.behaviour for sp in specs], dtype=np.int64)
+        self.fixed_speed = np.array([np.nan if sp.speed is None else sp.speed for sp in specs])
+        self.waiting = np.array([sp.waiting for sp in specs], dtype=bool)
+        self.launch_speed = f("launch_speed")
+        self.parked = self.behaviour == PARKED
+        self.ignore_rules = self.behaviour == RED_RUNNER
+        self.decel = f("decel")
+        self.hold_time = f("hold")
+        self.side = f("side")
+        self.duration = f("duration")
+        self.door = np.array([sp.door for sp in specs], dtype=bool)
+        self.door_width = f("door_width")
+        # Driver parameters: random drivers draw theirs in spec order, scripted ones take the midpoints.
+        cols = ("speed_factor", "time_gap", "min_gap", "accel", "comfortable_decel", "wander", "wander_period")
+        params = np.zeros((n, len(cols)))
+        for i, sp in enumerate(specs):
+            for c, name in enumerate(cols):
+                lo, hi = getattr(ranges, name)
+                params[i, c] = rng.uniform(lo, hi) if sp.random_driver else 0.5 * (lo + hi)
+        self.factor, self.T, self.s0, self.amax, self.bcomf, amp, period = params.T
+        self.wander_amp = np.where(self.parked, 0.0, amp)
+        self.wander_w = 2.0 * np.pi / period
+        self.wander_phase = np.array([rng.uniform(0, 2 * np.pi) if sp.random_driver else 0.0 for sp in specs])
+        # Script state.
+        self.braking = np.zeros(n, dtype=bool)
+        self.brake_release = np.full(n, INF)
+        self.lc_t0 = np.full(n, -INF)
+        self.lc_d0 = np.zeros(n)
+        self.door_open = np.zeros(n, dtype=bool)
+        # Junction state.
+        self.committed_lane = np.full(n, -1, dtype=np.int64)
+        self.clear_lane = np.full(n, -1, dtype=np.int64)
+        self.stop_done_lane = np.full(n, -1, dtype=np.int64)
+        self.stop_timer = np.zeros(n)
+        # Routes.
+        self.queue: list[list[int]] = [list(sp.route) for sp in specs]
+        self.R = np.full((n, K), -1, dtype=np.int64)
+        self.RO = np.full((n, K), INF)
+        for i in range(n):
+            self._fill_route(i)
+        # Padded per-lane tables (index -1, an empty route slot, hits the sentinel at the end).
+        self.p_len = np.append(net.length, INF)
+        self.p_junction = np.append(net.in_junction, False)
+        self.p_turn_speed = np.append(net.turn_speed, INF)
+        self.p_limit = np.append(net.speed_limit, INF)
+        self.x = np.zeros(n)
+        self.y = np.zeros(n)
+        self.yaw = np.zeros(n)
+        self.d = self.d_static.copy()
+        self.ego: EgoView | None = None
+        self.respawns = 0
+        self._pose(0.0)
+
+    # --- routes -------------------------------------------------------------------------------
+
+    def _next_lane(self, i: int, last: int) -> int:
+        if last < 0:
+            return -1
+        q = self.queue[i]
+        while q:
+            nxt = q.pop(0)
+            if nxt in self.net.successors[last]:
+                return nxt
+            q.clear()
+        choices = self.net.good_successors[last]
+        if not choices:
+            return -1
+        return choices[int(self.rng.integers(len(choices)))] if len(choices) > 1 else choices[0]
+
+    def _fill_route(self, i: int) -> None:
+        """Rebuild row i of the route table from its current lane."""
+        self.R[i, :] = -1
+        self.R[i, 0] = self.lane[i]
+        for k in range(1, K):
+            self.R[i, k] = self._next_lane(i, int(self.R[i, k - 1]))
+        self._offsets(i)
+
+    def _offsets(self, i: int) -> None:
+        ro = np.full(K, INF)
+        ro[0] = 0.0
+        for k in range(1, K):
+            if self.R[i, k] < 0:
+                break
+            ro[k] = ro[k - 1] + self.net.length[self.R[i, k - 1]]
+        self.RO[i] = ro
+
+    def _shift(self, i: int) -> None:
+        self.R[i, :-1] = self.R[i, 1:]
+        self.R[i, -1] = self._next_lane(i, int(self.R[i, -2]))
+        self.lane[i] = self.R[i, 0]
+        self._offsets(i)
+
+    # --- scripted events ----------------------------------------------------------------------
+
+    def index_of(self, actor_id: str) -> int:
+        """Row of a vehicle by its id."""
+        return self.ids.index(actor_id)
+
+    def trigger(self, i: int, t: float, *, route_after: list[int] | None = None) -> None:
+        """Fire vehicle i's scripted behaviour at sim time t."""
+        b = int(self.behaviour[i])
+        if self.waiting[i]:
+            self.waiting[i] = False
+            self.v[i] = self.launch_speed[i]
+        if b == HARD_BRAKE:
+            self.braking[i] = True
+        elif b == PARKED and self.door[i]:
+            self.door_open[i] = True
+            side = 1.0 if self.d_static[i] <= 0 else -1.0
+            self.width[i] = self.base_width[i] + self.door_width[i]
+            self.d_static[i] += side * 0.5 * self.door_width[i]
+        elif b == CUT_IN:
+            self._cut_in(i, t, route_after)
+
+    def _cut_in(self, i: int, t: float, route_after: list[int] | None) -> None:
+        net = self.net
+        target = net.adjacent(int(self.lane[i]), int(self.side[i]))
+        if target is None:
+            return
+        s_new, lat = net.project(target, float(self.x[i]), float(self.y[i]))
+        self.lane[i] = target
+        self.s[i] = s_new
+        self.lc_t0[i] = t
+        self.lc_d0[i] = lat - self.d_static[i]
+        self.queue[i] = list(route_after or [])
+        self._fill_route(i)
+
+    # --- the step -----------------------------------------------------------------------------
+
+    def step(
+        self,
+        t: float,
+        dt: float,
+        ego: EgoView,
+        lights: LightController,
+        ped_x: np.ndarray,
+        ped_y: np.ndarray,
+    ) -> None:
+        """Advance every vehicle by dt from sim time t, reacting to the ego, lights and pedestrians."""
+        self.ego = ego
+        if self.n == 0:
+            return
+        net = self.net
+        n = self.n
+        ar = np.arange(n)
+        lane, s, v, L, W = self.lane, self.s, self.v, self.length, self.width
+        R, RO = self.R, self.RO
+        movable = ~self.parked & ~self.waiting
+
+        # 1. Lane leader: nearest NPC or ego ahead on the route's lanes with overlapping lateral offset.
+        o_lane = np.append(lane, ego.lane)
+        o_s = np.append(s, ego.s)
+        o_v = np.append(v, ego.v)
+        o_len = np.append(L, ego.length)
+        o_w = np.append(W, ego.width)
+        o_d = np.append(self.d, ego.d)
+        # Bodies sorted by (lane, s); each route slot looks up the first two bodies past its start.
+        key = o_lane * 1e5 + o_s
+        order = np.argsort(key, kind="stable")
+        skey = key[order]
+        q = R * 1e5
+        q[:, 0] += s
+        q[:, 1:] -= 1.0
+        pos = np.searchsorted(skey, q, side="right")
+        m = len(o_lane)
+        best = np.full((n, K), INF)
+        best_j = np.zeros((n, K), dtype=np.int64)
+        for c in (0, 1):
+            idx = pos + c
+            j = order[np.minimum(idx, m - 1)]
+            ok = (idx < m) & (o_lane[j] == R) & (R >= 0) & (j != ar[:, None])
+            ok &= np.abs(o_d[j] - self.d[:, None]) < 0.5 * (W[:, None] + o_w[j]) + 0.3
+            dist = np.where(ok, RO + (o_s[j] - s[:, None]), INF)
+            better = dist < best
+            best = np.where(better, dist, best)
+            best_j = np.where(better, j, best_j)
+        kk = np.argmin(best, axis=1)
+        lead_dist = best[ar, kk]
+        lead = best_j[ar, kk]
+        lead_gap = lead_dist - 0.5 * (L + o_len[lead])
+        lead_v = np.where(np.isfinite(lead_dist), o_v[lead], 0.0)
+
+        # 2. The next junction entry on each route.
+        inj = self.p_junction[R]
+        entry_mask = inj[:, 1:] & ~inj[:, :-1]
+        has_entry = entry_mask.any(axis=1)
+        ke = np.argmax(entry_mask, axis=1) + 1
+        entry_lane = np.where(has_entry, R[ar, ke], -1)
+        entry_dist = np.where(has_entry, RO[ar, ke] - s, INF)
+        front = entry_dist - 0.5 * L
+        on_conn = net.in_junction[lane]
+        e_lane = np.maximum(entry_lane, 0)
+
+        # 3. Lights and signs at that entry.
+        light = np.where(has_entry, lights.lane_state(e_lane), OFF)
+        sign = np.where(has_entry, net.sign[e_lane], NO_SIGN)
+        v2 = v * v
+        can_stop_hard = front > v2 / (2 * _HARD_STOP) - 0.5
+        can_stop_comf = front > v2 / (2 * self.bcomf * 1.2)
+        obey = ~self.ignore_rules & has_entry
+        first = has_entry & (lead_dist > entry_dist)
+        # A vehicle that waited at the line through green and yellow (a left turner held by oncoming
+        # traffic) *clears* the junction on red: it then waits only for occupants, and occupies.
+        waiting_at_line = first & (front < 3.0) & (v < 2.0)
+        clearing = obey & (self.clear_lane == entry_lane) & (light == RED) & waiting_at_line
+        stop_light = (
+            obey
+            & ~clearing
+            & (((light == RED) & can_stop_hard) | ((light == YELLOW) & can_stop_comf & ~waiting_at_line))
+        )
+        stop_sign = obey & (sign == STOP_SIGN) & (self.stop_done_lane != entry_lane)
+        at_line = stop_sign & (front < 4.0) & (v < 0.3)
+        self.stop_timer = np.where(at_line, self.stop_timer + dt, 0.0)
+        done = at_line & (self.stop_timer >= 1.0)
+        self.stop_done_lane = np.where(done, entry_lane, self.stop_done_lane)
+        stop_sign &= ~done
+        held = stop_light | stop_sign
+        # A vehicle committed on green that can still stop for the red gives its commitment up.
+        self.committed_lane = np.where(stop_light & (self.committed_lane == entry_lane), -1, self.committed_lane)
+
+        # 4. Junction permission (see module doc).
+        committed = (self.committed_lane == entry_lane) & has_entry
+        reach = np.maximum(30.0, 4.0 * v)
+        candidate = has_entry & ~committed & (front < reach) & movable & ~self.ignore_rules
+        # Do not block the box: enter only when there is room behind the leader beyond the connector.
+        exit_dist = entry_dist + net.length[e_lane]
+        lead_rear = lead_dist - 0.5 * o_len[lead]
+        exit_ok = (lead_rear >= exit_dist + L + 1.0) | (lead_v > 3.0)
+        approacher = candidate & ~held & first & exit_ok & ~clearing
+        turn = net.turn[e_lane]
+        rank = np.where(turn == LEFT, 1.0, np.where(turn == RIGHT, 2.0, 3.0)) - 3.0 * (sign != NO_SIGN)
+        eta = np.maximum(front, 0.0) / np.maximum(v, 1.0)
+        score = rank * 1000.0 - eta
+        ego_conn = ego.lane >= 0 and bool(net.in_junction[ego.lane])
+        ego_front = ego.entry_dist - 0.5 * ego.length
+        ego_moving = ego.v > 1.0
+        ego_commit = ego.entry_lane >= 0 and ego_moving and ego_front < ego.v * ego.v / 8.0 + 2.0
+        # Occupants: vehicles on a connector, committed or clearing vehicles, and the ego.
+        occ = on_conn | (committed & movable) | clearing | (has_entry & self.ignore_rules & (front < reach))
+        occ_lane = np.where(on_conn, lane, entry_lane)
+        occ_prog = np.where(on_conn, s, -entry_dist)
+        oi = np.nonzero(occ)[0]
+        oc_lane = occ_lane[oi]
+        oc_prog = occ_prog[oi]
+        oc_len = L[oi]
+        oc_id = oi
+        oc_clearing = clearing[oi] & ~on_conn[oi]
+        if ego_conn or ego_commit:
+            oc_lane = np.append(oc_lane, ego.lane if ego_conn else ego.entry_lane)
+            oc_prog = np.append(oc_prog, ego.s if ego_conn else -ego.entry_dist)
+            oc_len = np.append(oc_len, ego.length)
+            oc_id = np.append(oc_id, -1)
+            oc_clearing = np.append(oc_clearing, False)
+        ci = net.conn_of[e_lane]
+        permitted = exit_ok.copy()
+        blocker = np.full(n, -2, dtype=np.int64)
+        cand = np.nonzero(candidate & ~held)[0]
+        if len(cand) and len(oc_id):
+            cc = ci[cand][:, None]
+            oc = net.conn_of[oc_lane][None, :]
+            conf = net.conflict[cc, oc] & (oc_id[None, :] != cand[:, None])
+            # Two clearing vehicles in conflict: the lower index goes first.
+            conf &= ~(oc_clearing[None, :] & clearing[cand][:, None] & (oc_id[None, :] > cand[:, None]))
+            cleared = (oc_prog - 0.5 * oc_len)[None, :] > net.clear[cc, oc]
+            block = conf & ~cleared
+            permitted[cand] &= ~block.any(axis=1)
+            blocker[cand] = np.where(block.any(axis=1), oc_id[np.argmax(block, axis=1)], blocker[cand])
+        ai = np.nonzero(approacher)[0]
+        a_lane, a_score, a_id = entry_lane[ai], score[ai], ai
+        ego_app = ego.entry_lane >= 0 and ego_moving and not ego_commit and ego_front < max(30.0, 4.0 * ego.v)
+        if ego_app:
+            et = int(net.turn[ego.entry_lane])
+            erank = (1.0 if et == LEFT else 2.0 if et == RIGHT else 3.0) - 3.0 * (net.sign[ego.entry_lane] != NO_SIGN)
+            a_lane = np.append(a_lane, ego.entry_lane)
+            a_score = np.append(a_score, erank * 1000.0 - max(ego_front, 0.0) / max(ego.v, 1.0))
+            a_id = np.append(a_id, -1)
+        if len(cand) and len(a_id):
+            cc = ci[cand][:, None]
+            conf = net.conflict[cc, net.conn_of[a_lane][None, :]] & (a_id[None, :] != cand[:, None])
+            conf &= ~clearing[cand][:, None]
+            sc = score[cand][:, None]
+            higher = (a_score[None, :] > sc) | ((a_score[None, :] == sc) & (a_id[None, :] < cand[:, None]))
+            block = conf & higher
+            permitted[cand] &= ~block.any(axis=1)
+            blocker[cand] = np.where(block.any(axis=1), 1000 + a_id[np.argmax(block, axis=1)], blocker[cand])
+        yield_stop = candidate & ~held & ~permitted & can_stop_hard
+        commit_now = candidate & ~held & (permitted | ~can_stop_hard) & (front < v2 / (2 * self.bcomf) + 3.0)
+        commit_now |= self.ignore_rules & has_entry & (front < reach)
+        self.committed_lane = np.where(commit_now, entry_lane, self.committed_lane)
+        latch = waiting_at_line & candidate & ~permitted & ((light == GREEN) | (light == YELLOW))
+        self.clear_lane = np.where(latch, entry_lane, self.clear_lane)
+        stop_gap = np.where(held | yield_stop, front - 1.0, INF)
+
+        # 5. Corridor: bodies in the path swept by the route ahead.
+        obs_gap, obs_v = self._corridor(ego, ped_x, ped_y)
+
+        # 6. IDM with the most restrictive leader.
+        desired = np.where(np.isnan(self.fixed_speed), self.p_limit[lane] * self.factor, self.fixed_speed)
+        desired = np.minimum(desired, self.speed_cap)
+        target = np.minimum(desired[:, None], self.p_turn_speed[R])
+        ahead = np.maximum(RO - s[:, None], 0.0)
+        ahead[:, 0] = 0.0
+        v0 = np.min(np.sqrt(target * target + 2.0 * self.bcomf[:, None] * ahead), axis=1)
+        v0 = np.maximum(v0, 0.5)
+        free = self.amax * (1.0 - (v / v0) ** 4)
+        free = np.maximum(free, -self.bcomf)
+        gaps = np.stack((lead_gap, stop_gap, obs_gap), axis=1)
+        vls = np.stack((lead_v, np.zeros(n), obs_v), axis=1)
+        s0 = np.stack((self.s0, np.full(n, 0.5), self.s0), axis=1)
+        dv = v[:, None] - vls
+        sstar = s0 + np.maximum(
+            0.0, v[:, None] * self.T[:, None] + v[:, None] * dv / (2.0 * np.sqrt(self.amax * self.bcomf))[:, None]
+        )
+        inter = np.where(np.isfinite(gaps), -self.amax[:, None] * (sstar / np.maximum(gaps, 0.1)) ** 2, 0.0)
+        acc = free + inter.min(axis=1)
+        # Standstill: close behind a standing leader (or at a stop line), stop instead of creeping on.
+        standstill = ((gaps - s0 < 1.0) & (vls < 0.1)).any(axis=1) & (v < 0.6)
+        acc = np.where(standstill, np.minimum(acc, -self.bcomf), acc)
+        self.diag = {
+            "lead_gap": lead_gap,
+            "lead": lead,
+            "stop_gap": stop_gap,
+            "obs_gap": obs_gap,
+            "held": held,
+            "permitted": permitted,
+            "blocker": blocker,
+            "candidate": candidate,
+            "entry_lane": entry_lane,
+            "v0": v0,
+        }
+        acc = np.maximum(acc, -_EMERGENCY)
+        # Scripted overrides.
+        brk = self.braking
+        if brk.any():
+            acc = np.where(brk, -self.decel, acc)
+            stopped = brk & (v + acc * dt <= 0.0) & ~np.isfinite(self.brake_release)
+            self.brake_release = np.where(stopped, t + self.hold_time, self.brake_release)
+            holding = brk & np.isfinite(self.brake_release)
+            acc = np.where(holding, np.minimum(acc, -self.decel), acc)
+            release = holding & (t >= self.brake_release)
+            self.braking = brk & ~release
+        acc = np.where(movable, acc, 0.0)
+
+        # 7. Integrate and move along the lanes.
+        v1 = np.maximum(v + acc * dt, 0.0)
+        travel = np.where(v1 > 0.0, 0.5 * (v + v1) * dt, np.where(acc < 0, v2 / (2.0 * np.maximum(-acc, 1e-9)), 0.0))
+        travel = np.minimum(travel, np.maximum(v, v1) * dt)
+        self.a = np.where(movable, np.where(v1 > 0.0, acc, 0.0), 0.0)
+        self.v = np.where(movable, v1, 0.0)
+        self.s = s + np.where(movable, travel, 0.0)
+        over = np.nonzero(self.s > net.length[self.lane])[0]
+        for i in over:
+            self._advance(int(i))
+        self._pose(t + dt)
+
+    def _advance(self, i: int) -> None:
+        net = self.net
+        while self.s[i] > net.length[self.lane[i]]:
+            if self.R[i, 1] < 0:
+                if self.behaviour[i] == NORMAL and not np.isfinite(self.fixed_speed[i]):
+                    self._respawn(i)
+                else:
+                    self.s[i] = net.length[self.lane[i]]
+                    self.v[i] = 0.0
+                return
+            self.s[i] -= net.length[self.lane[i]]
+            self._shift(i)
+            self.stop_timer[i] = 0.0
+
+    def _respawn(self, i: int) -> None:
+        """Recycle a vehicle that reached a dead end: a new id at a free spot away from the ego."""
+        ego = self.ego
+        ex, ey = (ego.x, ego.y) if ego is not None else (math.inf, math.inf)
+        others = np.ones(self.n, dtype=bool)
+        others[i] = False
+        spot = pick_spawn(
+            self.net,
+            self.rng,
+            self.spawn_pool,
+            self.x[others],
+            self.y[others],
+            ex,
+            ey,
+            other_lane=self.lane[others],
+            other_s=self.s[others],
+            min_ego=60.0,
+            spacing=20.0,
+            clearance=10.0,
+        )
+        if spot is None:
+            pool = np.nonzero(self.net.spawnable[self.net.lane_of_sample])[0]
+            spot = pick_spawn(self.net, self.rng, pool, self.x[others], self.y[others], ex, ey, min_ego=60.0)
+        if spot is None:
+            self.s[i] = self.net.length[self.lane[i]]
+            self.v[i] = 0.0
+            return
+        self._serial += 1
+        self.respawns += 1
+        self.ids[i] = f"{self.ids[i].split('#')[0]}#{self._serial}"
+        self.lane[i], self.s[i] = spot
+        self.v[i] = 0.5 * min(self.net.speed_limit[spot[0]] * self.factor[i], self.speed_cap)
+        self.committed_lane[i] = -1
+        self.stop_done_lane[i] = -1
+        self.queue[i] = []
+        self._fill_route(i)
+        x, y, h, _ = self.net.pose(spot[0], spot[1])
+        self.x[i], self.y[i], self.yaw[i] = x, y, h
+
+    def _corridor(self, ego: EgoView, ped_x: np.ndarray, ped_y: np.ndarray):
+        """Gap to (and speed of) the nearest body inside each vehicle's path ahead."""
+        net, n = self.net, self.n
+        M = 10
+        v, L, W = self.v, self.length, self.width
+        step = np.clip((6.0 + 2.2 * v) / M, 1.0, 3.5)
+        sig = step[:, None] * np.arange(M)[None, :]
+        u = self.s[:, None] + sig
+        k = np.sum(self.RO[:, None, 1:] <= u[:, :, None], axis=2)
+        rows = np.arange(n)[:, None]
+        lanes = self.R[rows, k]
+        local = u - self.RO[rows, k]
+        px, py, ph, _ = net.lookup(lanes.ravel(), local.ravel())
+        px, py, ph = px.reshape(n, M), py.reshape(n, M), ph.reshape(n, M)
+        # Obstacle circles: ego (3), NPCs (2 each, at the ends of the body), pedestrians (1 each).
+        ce = math.cos(ego.yaw), math.sin(ego.yaw)
+        off_e = np.array([-0.5 * ego.length + 0.5 * ego.width, 0.0, 0.5 * ego.length - 0.5 * ego.width])
+        off_n = (0.5 * (L - W))[:, None] * np.array([-1.0, 1.0])[None, :]
+        cy, sy = np.cos(self.yaw), np.sin(self.yaw)
+        ox = np.concatenate((ego.x + ce[0] * off_e, (self.x[:, None] + cy[:, None] * off_n).ravel(), ped_x))
+        oy = np.concatenate((ego.y + ce[1] * off_e, (self.y[:, None] + sy[:, None] * off_n).ravel(), ped_y))
+        orad = np.concatenate((np.full(3, 0.5 * ego.width), np.repeat(0.5 * W, 2), np.full(len(ped_x), 0.35)))
+        oyaw = np.concatenate((np.full(3, ego.yaw), np.repeat(self.yaw, 2), np.zeros(len(ped_x))))
+        ov = np.concatenate((np.full(3, ego.v), np.repeat(v, 2), np.zeros(len(ped_x))))
+        owner = np.concatenate((np.full(3, -1), np.repeat(np.arange(n), 2), np.full(len(ped_x), -2)))
+        reach = step * M + 3.0
+        dx = ox[None, :] - self.x[:, None]
+        dy = oy[None, :] - self.y[:, None]
+        ahead = dx * cy[:, None] + dy * sy[:, None] > -0.5 * L[:, None]
+        near = (dx * dx + dy * dy < (reach * reach)[:, None]) & ahead & (owner[None, :] != np.arange(n)[:, None])
+        # A red-light runner does not see the ego coming (that is the scenario).
+        near[:, :3] &= ~self.ignore_rules[:, None]
+        pi, pj = np.nonzero(near)
+        gap = np.full(n, INF)
+        speed = np.zeros(n)
+        if len(pi) == 0:
+            return gap, speed
+        qx = ox[pj][:, None] - px[pi]
+        qy = oy[pj][:, None] - py[pi]
+        ch, sh = np.cos(ph[pi]), np.sin(ph[pi])
+        lon = qx * ch + qy * sh
+        lat = -qx * sh + qy * ch
+        half = 0.5 * step[pi][:, None]
+        thr = (0.5 * W[pi] + orad[pj] + 0.15)[:, None]
+        along = sig[pi] + lon
+        hit = (np.abs(lon) <= half + 1e-9) & (np.abs(lat) < thr) & (along > 0.0)
+        val = np.where(hit, along, INF).min(axis=1)
+        keep = np.isfinite(val)
+        if not keep.any():
+            return gap, speed
+        pi, pj, val = pi[keep], pj[keep], val[keep]
+        # Two vehicles in each other's path: the one that sees the other nearer (it is ahead) goes first.
+        oj = owner[pj]
+        npc = oj >= 0
+        if npc.any():
+            seen = np.full((n, n), INF)
+            np.minimum.at(seen, (pi[npc], oj[npc]), val[npc])
+            mine = seen[pi[npc], oj[npc]]
+            theirs = seen[oj[npc], pi[npc]]
+            mutual = np.zeros(len(pi), dtype=bool)
+            mutual[npc] = np.isfinite(theirs) & ((mine < theirs) | ((mine == theirs) & (pi[npc] < oj[npc])))
+            pi, pj, val = pi[~mutual], pj[~mutual], val[~mutual]
+        if len(pi) == 0:
+            return gap, speed
+        order = np.lexsort((val, pi))
+        pi, pj, val = pi[order], pj[order], val[order]
+        firsts = np.unique(pi, return_index=True)[1]
+        rows_i, cols_j, dist = pi[firsts], pj[firsts], val[firsts]
+        gap[rows_i] = dist - 0.5 * L[rows_i] - orad[cols_j]
+        rel = np.cos(oyaw[cols_j] - self.yaw[rows_i])
+        speed[rows_i] = np.maximum(ov[cols_j] * rel, 0.0)
+        return gap, speed
+
+    def _pose(self, t: float) -> None:
+        """Box-centre poses from (lane, s, d)."""
+        if self.n == 0:
+            return
+        x, y, h, _ = self.net.lookup(self.lane, self.s)
+        d = self.d_static + self.wander_amp * np.sin(self.wander_w * t + self.wander_phase)
+        lc = np.isfinite(self.lc_t0)
+        yaw = h
+        if lc.any():
+            f = np.where(lc, (t - np.where(lc, self.lc_t0, 0.0)) / self.duration, 1.0)
+            d = d + self.lc_d0 * (1.0 - _smooth(f))
+            rate = -self.lc_d0 * 6.0 * np.clip(f, 0, 1) * (1.0 - np.clip(f, 0, 1)) / self.duration
+            yaw = h + np.where(lc & (f < 1.0), np.arctan2(rate, np.maximum(self.v, 1.0)), 0.0)
+            ended = lc & (f >= 1.0)
+            if ended.any():
+                self.lc_t0[ended] = -INF
+                self.lc_d0[ended] = 0.0
+        self.d = d
+        self.x = x - np.sin(h) * d
+        self.y = y + np.cos(h) * d
+        self.yaw = (yaw + np.pi) % (2 * np.pi) - np.pi
+
+
+def pick_spawn(
+    net: LaneNetwork,
+    rng: np.random.Generator,
+    samples: np.ndarray,
+    other_x: np.ndarray,
+    other_y: np.ndarray,
+    ego_x: float,
+    ego_y: float,
+    *,
+    other_lane: np.ndarray | None = None,
+    other_s: np.ndarray | None = None,
+    min_ego: float = 20.0,
+    spacing: float = 12.0,
+    clearance: float = 6.0,
+    tries: int = 60,
+) -> tuple[int, float] | None:
+    """A random (lane, s) at one of the flat lane ``samples``, free and away from the ego.
+
+    Free: ``clearance`` m (centre to centre) from every other body, and ``spacing`` m along the lane
+    from others on the same lane (when ``other_lane``/``other_s`` are given); ``min_ego`` m from the ego.
+    """
+    if len(samples) == 0:
+        return None
+    for _ in range(tries):
+        k = int(samples[int(rng.integers(len(samples)))])
+        lane = int(net.lane_of_sample[k])
+        s = float(net.D[k])
+        if s < 3.0 or s > net.length[lane] - 3.0:
+            continue
+        x, y = float(net.X[k]), float(net.Y[k])
+        if math.hypot(x - ego_x, y - ego_y) < min_ego:
+            continue
+        if len(other_x) and np.min((other_x - x) ** 2 + (other_y - y) ** 2) < clearance * clearance:
+            continue
+        if other_lane is not None and other_s is not None and len(other_lane):
+            same = other_lane == lane
+            if same.any() and np.min(np.abs(other_s[same] - s)) < spacing:
+                continue
+        return lane, s
+    return None
+
+
+def spawn_samples(net: LaneNetwork, centre_x: np.ndarray, centre_y: np.ndarray, radius: float, kind: str) -> np.ndarray:
+    """Flat sample indices of spawnable driving lanes (kind "vehicle") or sidewalks within ``radius`` of any centre point."""
+    lanes_ok = net.spawnable if kind == "vehicle" else net.kind == 1
+    cand = np.nonzero(lanes_ok[net.lane_of_sample])[0]
+    if len(cand) == 0 or len(centre_x) == 0:
+        return cand
+    tree = cKDTree(np.column_stack((centre_x, centre_y)))
+    d, _ = tree.query(np.column_stack((net.X[cand], net.Y[cand])), distance_upper_bound=radius)
+    return cand[np.isfinite(d)]
