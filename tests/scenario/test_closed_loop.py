@@ -1,0 +1,59 @@
+"""Closed-loop scenarios: the simulator world and scorer, the planner pipeline and the planner core.
+
+In process (the same cores the services run, without the bus) for speed; one run over real Zenoh
+processes lives in tests/contract/test_simulation_contract.py.
+"""
+
+from __future__ import annotations
+
+import msgspec
+import pytest
+
+from services.planner.core.planner import Planner
+from services.planner.pipeline.agent import PipelineAgent
+from services.planner.pipeline.core import CoreConfig, PipelineCore
+from services.simulator.run import SimRun, run_in_process
+from services.simulator.world.network import maps_dir
+from services.simulator.world.scenario import load_scenario
+
+pytestmark = [
+    pytest.mark.scenario,
+    pytest.mark.skipif(not maps_dir().is_dir(), reason=f"CARLA maps not found at {maps_dir()}"),
+]
+
+
+def drive(name: str, seed: int | None = None):
+    scenario = load_scenario(name)
+    run = SimRun(scenario, seed, session="test")
+    core = PipelineCore(run.world.roadmap, run.route, CoreConfig(speed_cap=scenario.speed_cap))
+    agent = PipelineAgent(core, Planner().plan)
+    frames = []
+
+    def record(gt):
+        frames.append(gt)
+        return agent(gt)
+
+    return run_in_process(run, record), frames, agent
+
+
+def test_stops_for_red_light_behind_queue_without_infraction():
+    m, frames, agent = drive("red_light_queue", 1)
+    assert m.end == "completed" and m.route_completion == pytest.approx(100.0)
+    assert m.infractions == [], [i.kind for i in m.infractions]
+    assert min(gt.ego.v for gt in frames[40:]) < 0.3, "it stopped (behind the queue at the red light)"
+    assert agent.counts["planned"] > 0.9 * agent.counts["frames"]
+
+
+def test_pedestrian_from_behind_parked_car_is_not_hit():
+    m, _, _ = drive("pedestrian_behind_parked_car", 1)
+    kinds = [i.kind for i in m.infractions]
+    assert "collision_pedestrian" not in kinds and "collision_vehicle" not in kinds
+    assert m.route_completion > 90.0
+
+
+def test_closed_loop_is_deterministic():
+    a, fa, _ = drive("jaywalker", 2)
+    b, fb, _ = drive("jaywalker", 2)
+    assert len(fa) == len(fb)
+    assert all(msgspec.msgpack.encode(x) == msgspec.msgpack.encode(y) for x, y in zip(fa, fb, strict=True))
+    assert (a.route_completion, a.infraction_penalty, a.end) == (b.route_completion, b.infraction_penalty, b.end)
