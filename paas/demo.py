@@ -2,9 +2,10 @@
 
 Starts a Zenoh router and a planner as real processes on a free loopback port, sends the planner
 example scenes over Zenoh (the standard benchmark scene, a red light, a slower lead, a parked car
-with a free lane beside it, a boxed-in ego), prints each answer, then drives the parked-car scene
-closed loop through the service (every cycle a real query; the ego follows the plan) and prints
-how it went. Everything is stopped cleanly at the end.
+with a free lane beside it, a boxed-in ego), prints each answer, drives the parked-car scene closed
+loop through the service (every cycle a real query; the ego follows the plan), then runs one
+simulator scenario on a CARLA town closed loop (simulator + pipeline + planner processes, lockstep)
+and prints its Leaderboard scores. Everything is stopped cleanly at the end.
 """
 
 from __future__ import annotations
@@ -101,6 +102,26 @@ def closed_loop(client: PlannerClient, steps: int = 70) -> str:
     )
 
 
+def scenario_run(endpoint: str, name: str = "red_light_queue", seed: int = 1) -> str:
+    """One simulator scenario closed loop over Zenoh (simulator + pipeline processes), with its scores."""
+    from services.simulator.evaluation import resolve, run_on_bus
+    from services.simulator.scoring.report import format_table
+
+    ((path, scenario),) = resolve([name])
+    print(
+        f"\n* closed-loop scenario {name} (seed {seed}) on {scenario.town}: simulator + pipeline + planner"
+        " over Zenoh, lockstep ...",
+        flush=True,
+    )
+    m = run_on_bus(endpoint, path, scenario, seed, "planner", timeout=300.0)
+    infr = ", ".join(f"{i.kind} at {i.stamp:.1f} s" for i in m.infractions) or "none"
+    return (
+        f"  {m.end}: route completion {m.route_completion:.1f} %, infraction penalty {m.infraction_penalty:.2f},"
+        f" driving score {m.driving_score:.1f}; infractions: {infr}; {m.sim_time:.1f} s simulated in"
+        f" {m.wall_time:.1f} s, {m.late_ticks} late ticks\n" + format_table([m])
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     print("PaaS demo: starting a Zenoh router and a planner (real processes on loopback) ...", flush=True)
     with running_services(planners=1) as stack:
@@ -111,6 +132,7 @@ def run(args: argparse.Namespace) -> int:
                 reply = client.plan(req)
                 print(describe(title, reply, (time.perf_counter() - t0) * 1e3), flush=True)
             print(closed_loop(client), flush=True)
+        print(scenario_run(stack.endpoint), flush=True)
     print("\nall services stopped cleanly.")
     return 0
 

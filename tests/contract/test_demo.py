@@ -18,4 +18,5 @@ def test_demo_runs_and_shows_planner_answers():
     assert "status fallback, mode emergency_stop" in text, "the boxed-in scene falls back"
     assert "mode following" in text and "served by" in text
     assert "70 cycles, 70 ok" in text, "the closed loop over Zenoh was answered every cycle"
+    assert "completed: route completion 100.0 %" in text, "the closed-loop scenario completed its route"
     assert "all services stopped cleanly" in text
