@@ -34,6 +34,9 @@ def main(config: PlannerServiceConfig) -> int:
     setup_logging(config.log_level, service=SERVICE, instance=config.instance)
     from services.planner.core.api import handle_plan_bytes
     from services.planner.core.planner import Planner
+    from services.planner.memory import tune_allocator
+
+    tune_allocator()  # keep the hot path's temporaries on the heap (see services/planner/memory.py)
 
     planner = Planner()
     instance = config.instance
