@@ -85,6 +85,20 @@ def validator(check: Callable[[Any], Any]) -> Check:
     return run
 
 
+def instance_of(service: str) -> Check:
+    """Valid instance id of `service` (it forms the liveliness key paas/alive/<service>/<instance>)."""
+    from schemas import keys
+
+    return validator(lambda value: keys.alive(service, value))
+
+
+def session_id() -> Check:
+    """Valid simulation session id (it forms the keys paas/session/<id>/...)."""
+    from schemas import keys
+
+    return validator(keys.session)
+
+
 # ----------------------------------------------------------------------- loading
 
 

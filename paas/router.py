@@ -15,17 +15,12 @@ import logging
 from dataclasses import field
 
 from paas import bus, cli_args
-from paas.config import about, each, load_config, validator
+from paas.config import about, each, instance_of, load_config
 from paas.log import LEVELS, LogLevel, setup_logging
-from schemas import keys
 
 log = logging.getLogger("paas.router")
 
 SERVICE = "router"
-
-
-def _check_instance(value: str) -> None:
-    keys.alive(SERVICE, value)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -36,9 +31,7 @@ class RouterConfig:
         default_factory=lambda: [bus.DEFAULT_LISTEN], metadata=about("endpoints to listen on", each(bus.check_endpoint))
     )
     connect: list[str] = field(default_factory=list, metadata=about("other routers to join", each(bus.check_endpoint)))
-    instance: str = field(
-        default_factory=bus.default_instance, metadata=about("instance id", validator(_check_instance))
-    )
+    instance: str = field(default_factory=bus.default_instance, metadata=about("instance id", instance_of(SERVICE)))
     log_level: LogLevel = field(default="info", metadata=about("log level"))
 
 

@@ -18,11 +18,30 @@ DRIVABLE_LANE_TYPES = frozenset({"driving", "entry", "exit", "onRamp", "offRamp"
 
 
 class LaneKey(NamedTuple):
-    """Identity of a lane: road id, lane-section index within the road, lane id."""
+    """Identity of a lane: road id, lane-section index within the road, lane id.
+
+    On the wire a lane is named 'road:section:lane' (`name`, `parse`).
+    """
 
     road: str
     section: int
     lane: int
+
+    @property
+    def name(self) -> str:
+        """The wire name 'road:section:lane'."""
+        return f"{self.road}:{self.section}:{self.lane}"
+
+    @staticmethod
+    def parse(text: str) -> LaneKey | None:
+        """LaneKey of 'road:section:lane' (road ids may contain ':'), None when malformed."""
+        parts = text.rsplit(":", 2)
+        if len(parts) != 3:
+            return None
+        try:
+            return LaneKey(parts[0], int(parts[1]), int(parts[2]))
+        except ValueError:
+            return None
 
 
 @dataclass(frozen=True)

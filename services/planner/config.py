@@ -6,15 +6,10 @@ import dataclasses
 from dataclasses import field
 
 from paas import bus
-from paas.config import about, at_least, each, positive, validator
+from paas.config import about, at_least, each, instance_of, positive
 from paas.log import LogLevel
-from schemas import keys
 
 SERVICE = "planner"
-
-
-def _check_instance(value: str) -> None:
-    keys.alive(SERVICE, value)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -29,7 +24,7 @@ class PlannerServiceConfig:
     )
     instance: str = field(
         default_factory=bus.default_instance,
-        metadata=about("replica id, in the liveliness key and in every reply's served_by", validator(_check_instance)),
+        metadata=about("replica id, in the liveliness key and in every reply's served_by", instance_of(SERVICE)),
     )
     connect_timeout: float = field(
         default=0.0, metadata=about("seconds to keep retrying the router at start-up (0: fail at once)", at_least(0.0))

@@ -6,19 +6,10 @@ import dataclasses
 from dataclasses import field
 
 from paas import bus
-from paas.config import about, at_least, each, positive, validator
+from paas.config import about, at_least, each, instance_of, positive, session_id
 from paas.log import LogLevel
-from schemas import keys
 
 SERVICE = "simulator"
-
-
-def _check_instance(value: str) -> None:
-    keys.alive(SERVICE, value)
-
-
-def _check_session(value: str) -> None:
-    keys.session(value)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -26,7 +17,7 @@ class SimulatorConfig:
     """One scenario run served on one session."""
 
     scenario: str = field(metadata=about("scenario file (YAML), e.g. scenarios/red_light_queue.yaml"))
-    session: str = field(metadata=about("session id (keys paas/session/<id>/...)", validator(_check_session)))
+    session: str = field(metadata=about("session id (keys paas/session/<id>/...)", session_id()))
     seed: int | None = field(default=None, metadata=about("random seed (default: the scenario's first seed)"))
     connect: list[str] = field(
         default_factory=list,
@@ -34,9 +25,7 @@ class SimulatorConfig:
             f"router endpoints (empty: ${bus.CONNECT_ENV} or {bus.DEFAULT_CONNECT})", each(bus.check_endpoint)
         ),
     )
-    instance: str = field(
-        default_factory=bus.default_instance, metadata=about("instance id", validator(_check_instance))
-    )
+    instance: str = field(default_factory=bus.default_instance, metadata=about("instance id", instance_of(SERVICE)))
     connect_timeout: float = field(default=10.0, metadata=about("seconds to keep retrying the router", at_least(0.0)))
     lockstep: bool = field(default=True, metadata=about("wait for the agent's answer to each tick (else real time)"))
     agent_deadline_s: float = field(

@@ -7,36 +7,25 @@ from dataclasses import field
 from typing import Literal
 
 from paas import bus
-from paas.config import about, at_least, each, positive, validator
+from paas.config import about, at_least, each, instance_of, positive, session_id
 from paas.log import LogLevel
-from schemas import keys
 from services.planner.pipeline.core import CoreConfig
 
 SERVICE = "pipeline"
-
-
-def _check_instance(value: str) -> None:
-    keys.alive(SERVICE, value)
-
-
-def _check_session(value: str) -> None:
-    keys.session(value)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class PipelineConfig(CoreConfig):
     """What the adapter needs (session, router, timeouts); the inherited fields tune the core."""
 
-    session: str = field(metadata=about("simulation session id (required)", validator(_check_session)))
+    session: str = field(metadata=about("simulation session id (required)", session_id()))
     connect: list[str] = field(
         default_factory=list,
         metadata=about(
             f"router endpoints (empty: ${bus.CONNECT_ENV} or {bus.DEFAULT_CONNECT})", each(bus.check_endpoint)
         ),
     )
-    instance: str = field(
-        default_factory=bus.default_instance, metadata=about("instance id", validator(_check_instance))
-    )
+    instance: str = field(default_factory=bus.default_instance, metadata=about("instance id", instance_of(SERVICE)))
     connect_timeout: float = field(
         default=0.0, metadata=about("seconds to keep retrying the router at start-up", at_least(0.0))
     )

@@ -185,22 +185,6 @@ class OffRoute(SafeStop):
 # ----------------------------------------------------------------------------- helpers
 
 
-def lane_name(key: LaneKey) -> str:
-    """'road:section:lane', the lane naming of schemas.session."""
-    return f"{key.road}:{key.section}:{key.lane}"
-
-
-def parse_lane(name: str) -> LaneKey | None:
-    """LaneKey of 'road:section:lane', or None when it is not one."""
-    parts = name.rsplit(":", 2)
-    if len(parts) != 3:
-        return None
-    try:
-        return LaneKey(parts[0], int(parts[1]), int(parts[2]))
-    except ValueError:
-        return None
-
-
 def to_session_route(route: MapRoute, session: str, town: str) -> Route:
     """A paas.maps route as the session's Route message (lanes as 'road:section:lane' per point)."""
     keys_ = [route.lanes[int(i)] for i in route.lane_index]
@@ -209,7 +193,7 @@ def to_session_route(route: MapRoute, session: str, town: str) -> Route:
         town=town,
         x=[float(v) for v in route.x],
         y=[float(v) for v in route.y],
-        lanes=[lane_name(k) for k in keys_],
+        lanes=[k.name for k in keys_],
         width=[float(v) for v in route.width],
         speed_limit=[float(v) for v in route.speed_limit],
         lane_change=[bool(v) for v in route.lane_change],
@@ -388,7 +372,7 @@ class _RouteModel:
         self.speed_limit = limit[keep]
         self.lane_change = change[keep]
         self.lane_names = [nm for nm, k in zip(names, keep, strict=True) if k]
-        self.lane_keys = [parse_lane(nm) if nm else None for nm in self.lane_names]
+        self.lane_keys = [LaneKey.parse(nm) if nm else None for nm in self.lane_names]
         self.n = n = self.x.size
         self.s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(self.x), np.diff(self.y)))])
         self.length = float(self.s[-1])
@@ -422,7 +406,7 @@ class _RouteModel:
         self.band_right = -0.5 * self.width
         self.opposite = np.zeros(n)  # width of the oncoming lane left of a single-lane band (0: none)
         for name, a, b in self.runs:
-            key = parse_lane(name) if name else None
+            key = LaneKey.parse(name) if name else None
             lane = self.map.lanes.get(key) if key is not None else None
             if lane is None:
                 continue
@@ -505,7 +489,7 @@ class _RouteModel:
         for sign in self.map.signals_of_kind("stop"):
             for key in sign.controlled_lanes:
                 lane = self.map.lanes.get(key)
-                for a, b in self.runs_by_lane.get(lane_name(key), []):
+                for a, b in self.runs_by_lane.get(key.name, []):
                     junction = lane is None or lane.in_junction
                     if junction and a == 0:
                         continue  # the route starts inside the junction: the line is behind
@@ -913,7 +897,7 @@ class PipelineCore:
             for a, b in m.runs_by_lane.get(name, []):
                 if a > hi or b < lo:
                     continue
-                key = parse_lane(name)
+                key = LaneKey.parse(name)
                 lane = self.road_map.lanes.get(key) if key else None
                 junction = lane is None or lane.in_junction
                 if junction and a == 0:

@@ -85,17 +85,6 @@ class StopLine:
     lanes: frozenset[tuple[str, int]]
 
 
-def parse_lane(text: str) -> LaneKey | None:
-    """'road:section:lane' -> LaneKey, None when malformed."""
-    parts = text.split(":")
-    if len(parts) != 3:
-        return None
-    try:
-        return LaneKey(parts[0], int(parts[1]), int(parts[2]))
-    except ValueError:
-        return None
-
-
 def _lane_point(lane: MapLane, distance: float) -> tuple[float, float, float, float]:
     """(x, y, heading, width) at arc length ``distance`` along a lane (clamped)."""
     d = min(max(distance, 0.0), lane.length)
@@ -110,7 +99,7 @@ class MapView:
 
     def __init__(self, road_map: RoadMap, route_lanes: Iterable[str] = ()) -> None:
         self.map = road_map
-        self.route_lanes = {k for k in (parse_lane(t) for t in route_lanes) if k is not None}
+        self.route_lanes = {k for k in (LaneKey.parse(t) for t in route_lanes) if k is not None}
         self._has_parking = any(l.type in PARKING for l in road_map.lanes.values())
         self._stop_signs: tuple[StopSign, ...] | None = None
         self._stop_lines: dict[tuple, tuple[StopLine, ...]] = {}
@@ -195,7 +184,7 @@ class MapView:
         return self._stop_lines[cache_key]
 
     def _build_stop_lines(self, light: TrafficLight) -> list[StopLine]:
-        keys = [parse_lane(t) for t in light.lanes]
+        keys = [LaneKey.parse(t) for t in light.lanes]
         points = list(zip(light.stop_x, light.stop_y, strict=False))
         lines = []
         for i in range(max(len(keys), len(points))):

@@ -340,8 +340,7 @@ class LaneNetwork:
 
     def lane_key(self, lane: int) -> str:
         """Wire form 'road:section:lane' of a lane index."""
-        k = self.keys[lane]
-        return f"{k.road}:{k.section}:{k.lane}"
+        return self.keys[lane].name
 
     def adjacent(self, lane: int, side: int) -> int | None:
         """The parallel same-direction driving lane to the left (side=+1) or right (-1), or None."""

@@ -11,7 +11,7 @@ from paas.maps import LaneKey, RoadMap, plan_route
 from schemas.planner import PlanReply, PlanRequest
 from schemas.session import Actor, EgoTruth, GroundTruth, Route, TrafficLight
 from services.planner.core.api import handle_plan_bytes
-from services.planner.pipeline.core import lane_name, to_session_route
+from services.planner.pipeline.core import to_session_route
 
 SESSION = "test-session"
 
@@ -65,7 +65,7 @@ def light(road_map: RoadMap, signal_id: str, state: str) -> TrafficLight:
         y=sig.y,
         stop_x=[float(road_map.lanes[k].x[0]) for k in lanes],
         stop_y=[float(road_map.lanes[k].y[0]) for k in lanes],
-        lanes=[lane_name(k) for k in lanes],
+        lanes=[k.name for k in lanes],
     )
 
 

@@ -16,7 +16,6 @@ from services.planner.pipeline.core import (
     StaleInputs,
     braking_trajectory,
     fallback_command,
-    lane_name,
 )
 from tests.unit.planner_pipeline import scenes as sc
 
@@ -223,7 +222,7 @@ def test_light_without_stop_points_stops_at_the_controlled_lane_entry(core, rout
 
 def test_light_naming_its_approach_lane_stops_at_the_approach_end(core, route, town01):
     approach_only = sc.light(town01, OUR_LIGHT, "red")
-    approach_only.lanes, approach_only.stop_x, approach_only.stop_y = [lane_name(APPROACH)], [], []
+    approach_only.lanes, approach_only.stop_x, approach_only.stop_y = [APPROACH.name], [], []
     (stop,) = core.step(sc.frame(sc.ego_at(route, 40.0), lights=[approach_only])).stops
     end = town01.lanes[APPROACH]
     assert math.hypot(stop.x - end.x[-1], stop.y - end.y[-1]) < 0.3
