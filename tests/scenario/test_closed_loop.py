@@ -41,7 +41,7 @@ def test_stops_for_red_light_behind_queue_without_infraction():
     assert m.end == "completed" and m.route_completion == pytest.approx(100.0)
     assert m.infractions == [], [i.kind for i in m.infractions]
     assert min(gt.ego.v for gt in frames[40:]) < 0.3, "it stopped (behind the queue at the red light)"
-    assert agent.counts["planned"] > 0.9 * agent.counts["frames"]
+    assert agent.counts["planned"] + agent.counts["held"] > 0.9 * agent.counts["frames"]
 
 
 def test_pedestrian_from_behind_parked_car_is_not_hit():

@@ -11,6 +11,8 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 
+import msgspec
+
 from schemas.planner import PlanReply, PlanRequest
 from schemas.session import AgentCommand, GroundTruth
 from services.planner.pipeline.core import PipelineCore, SafeStop, fallback_command
@@ -32,11 +34,36 @@ class PipelineAgent:
     ) -> None:
         self.core, self.plan, self.fallback_decel = core, plan, fallback_decel
         self.on_request, self.on_reply = on_request, on_reply
-        self.counts = {"frames": 0, "planned": 0, "fallback": 0, "safe_stop": 0, "errors": 0}
+        self.counts = {"frames": 0, "planned": 0, "held": 0, "fallback": 0, "safe_stop": 0, "errors": 0}
+        self._last: AgentCommand | None = None
 
     def __call__(self, gt: GroundTruth, now: float | None = None) -> AgentCommand:
         """The command answering frame `gt` (`now`: the sim clock, for freshness)."""
         self.counts["frames"] += 1
+        held = self._hold(gt, now)
+        if held is not None:
+            return held
+        command = self._plan(gt, now)
+        self._last = command if command.status == "ok" else None
+        return command
+
+    def _hold(self, gt: GroundTruth, now: float | None) -> AgentCommand | None:
+        """Between replans, the last good plan again for this tick (its own stamp: the ego keeps following it).
+
+        Only for fresh, in-order frames: anything the core would refuse goes through it (and brakes)."""
+        last, cfg = self._last, self.core.config
+        if (
+            last is None
+            or cfg.replan_period_s <= 0.0
+            or not last.stamp <= gt.stamp < last.stamp + cfg.replan_period_s - 1e-6
+        ):
+            return None
+        if now is not None and now - gt.stamp > cfg.max_input_age_s:
+            return None
+        self.counts["held"] += 1
+        return msgspec.structs.replace(last, tick=gt.tick, note="held until the next replan")
+
+    def _plan(self, gt: GroundTruth, now: float | None) -> AgentCommand:
         core = self.core
         try:
             request = core.step(gt, now=now)

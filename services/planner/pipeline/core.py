@@ -100,6 +100,12 @@ class CoreConfig:
     )
     horizon_s: float = field(default=5.0, metadata=about("planning horizon sent in options.horizon, s", positive))
     deadline_ms: float = field(default=100.0, metadata=about("planner compute budget, options.deadline_ms", positive))
+    replan_period_s: float = field(
+        default=0.1,
+        metadata=about(
+            "replan this often (sim time); between replans the last plan is held (0: every tick)", at_least(0.0)
+        ),
+    )
     style: float = field(
         default=0.5, metadata=about("style", lambda v: None if 0.0 <= v <= 1.0 else "must be within 0..1")
     )
