@@ -9,8 +9,9 @@ sqrt(w^2/4 + (l/2n)^2). Pedestrians are one disk of radius hypot(l, w)/2.
 Collision (eq. 14): ||p_ego^i(t_k) - p_obs^j(t_k)|| < R_ego + R_obs (+ margin) for any i, j, k.
 The check is exact for the disk model and runs in three vectorised stages, each a sound
 over-approximation of the next, so no overlap is ever pruned:
-  1. per-track swept bounding box vs the union box of all candidates;
-  2. every candidate x step x track: circles about the box centres that cover all disks;
+  1. per-track swept bounding box vs the union box of all candidates, then per step: the
+     track's position vs that step's union box of candidates;
+  2. every candidate at those (step, track) pairs: circles about the box centres that cover all disks;
   3. where they touch, separating slabs along and across the obstacle's axis;
   4. the n x m disk pairs (eq. 13) only where no slab separates them.
 """
@@ -70,22 +71,28 @@ def check(
     ms = np.flatnonzero(near)
     if ms.size == 0:
         return hit
+    # Stage 1b: (step, track) pairs whose track position comes near that step's union box of candidates.
+    K = ex.shape[1]
+    lo_x, hi_x, lo_y, hi_y = ex.min(axis=0), ex.max(axis=0), ey.min(axis=0), ey.max(axis=0)  # (K,)
+    txm, tym, rm = tracks.x[ms], tracks.y[ms], reach[ms][:, None]  # (Mr, K)
+    pair = (txm + rm >= lo_x) & (txm - rm <= hi_x) & (tym + rm >= lo_y) & (tym - rm <= hi_y)
+    pm, pk = np.nonzero(pair)
+    if pm.size == 0:
+        return hit
+    # Stage 2: bounding circles for every candidate at those (step, track) pairs, in float32.
     ox, oy = float(ex[0, 0]), float(ey[0, 0])
-    ex32 = (ex - ox).astype(np.float32)
-    ey32 = (ey - oy).astype(np.float32)
-    tx32 = (tracks.x[ms] - ox).T.astype(np.float32)  # (K, Mr)
-    ty32 = (tracks.y[ms] - oy).T.astype(np.float32)
-    # Stage 2: bounding circles at every step, all candidates x steps x tracks at once.
-    dx = ex32[:, :, None] - tx32[None, :, :]
-    dy = ey32[:, :, None] - ty32[None, :, :]
-    close = dx * dx + dy * dy < (reach[ms] ** 2).astype(np.float32)
+    ex32 = (ex[:, pk] - ox).astype(np.float32)  # (N, R)
+    ey32 = (ey[:, pk] - oy).astype(np.float32)
+    dx = ex32 - (txm[pm, pk] - ox).astype(np.float32)[None, :]
+    dy = ey32 - (tym[pm, pk] - oy).astype(np.float32)[None, :]
+    close = dx * dx + dy * dy < (reach[ms][pm] ** 2).astype(np.float32)[None, :]
     q = np.flatnonzero(close)
     if q.size == 0:
         return hit
-    Mr, K = ms.size, ex.shape[1]
-    flat, qm = np.divmod(q, Mr)  # flat = n * K + k
-    qn, qk = np.divmod(flat, K)
-    m_idx = ms[qm]
+    qn, r = np.divmod(q, pm.size)
+    qk = pk[r]
+    m_idx = ms[pm[r]]
+    flat = qn * K + qk
     tflat = m_idx * K + qk
     # Stage 3: slabs in the obstacle's frame. Every ego disk centre lies within a_e of the ego
     # centre along its heading, every obstacle disk centre on the obstacle's axis within a_o; if
