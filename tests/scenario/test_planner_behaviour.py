@@ -215,3 +215,13 @@ def test_follower_closing_in_does_not_force_a_fallback(planner):
     beside = vehicle(PATH_X, PATH_Y, 0.0, 3.5, 12.0, "overtaker")
     rep = planner.plan(straight_request(v=8.0, obstacles=[beside], left=5.25))
     assert rep.stats.followers == [] and rep.stats.rejected.get("collision:overtaker", 0) > 0
+
+
+def test_approaches_a_far_stop_from_rest(planner):
+    # At rest 23 m before the goal with 15 m/s desired: no velocity-keeping target that fast stays short of
+    # the stop, no rest-to-rest stop fits the horizon; the slow approach speeds keep it moving.
+    req = straight_request(v=0.0, desired_speed=15.0, stops=[(5.0 + 2.25 + 23.0, 0.0, "goal")])
+    hist = rollout(planner, req, steps=120)
+    assert all(rep.status == "ok" for _, rep in hist)
+    front = hist[-1][0].ego.x + 2.25
+    assert 5.0 + 2.25 + 23.0 - 2.5 < front <= 5.0 + 2.25 + 23.0 + 0.05, "it drove up to the stop and held there"

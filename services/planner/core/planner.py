@@ -130,7 +130,7 @@ class _Context:
             if len(req.options.speed_offsets) < 2
             else float(np.min(np.abs(np.diff(sorted(req.options.speed_offsets)))) or 1.38)
         )
-        lattice.velocity_keeping(lon, st, v_target, self.horizons, req.options.speed_offsets, offsets)
+        lattice.velocity_keeping(lon, st, v_target, self.horizons, self._speed_offsets(v_target, stop_s), offsets)
         if stop_s is not None:
             lattice.stopping(
                 lon, st, stop_s - 0.5 * self.ego_len, self._stop_horizons(stop_s), req.options.stop_offsets, offsets
@@ -237,6 +237,17 @@ class _Context:
         if best is not None:
             self.stats.active_stop = best - front
         return best
+
+    def _speed_offsets(self, v_target: float, stop_s: float | None) -> list[float]:
+        """Velocity-keeping speed offsets; with a stop ahead also two slow approach speeds (0.3 and 0.6 x
+        the speed that can still brake comfortably to it), so a far stop can be approached from rest."""
+        offsets = list(self.req.options.speed_offsets)
+        if stop_s is None:
+            return offsets
+        dist = max(stop_s - (self.st.s + 0.5 * self.ego_len), 0.0)
+        v_c = float(np.sqrt(2.0 * self.sp.a_brake_comfort * dist))
+        floor = v_target + min(offsets)
+        return offsets + [f * v_c - v_target for f in (0.3, 0.6) if f * v_c < floor]
 
     def _stop_horizons(self, stop_s: float) -> list[float]:
         """Terminal times of the stopping mode: the request's horizons plus 0.7-1.3 x the time a
