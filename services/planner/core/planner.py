@@ -257,7 +257,7 @@ class _Context:
         if self.st.s_dot > 0.5:
             t_stop = 2.0 * dist / self.st.s_dot
             top = (self.K - 1) * self.dt
-            horizons |= {round(min(max(f * t_stop, 1.0), top), 6) for f in (0.7, 0.85, 1.0, 1.15, 1.3)}
+            horizons |= {round(min(max(f * t_stop, 3 * self.dt), top), 6) for f in (0.7, 0.85, 1.0, 1.15, 1.3)}
         return sorted(horizons)
 
     def _target_speed(self) -> float:
