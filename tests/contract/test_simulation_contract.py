@@ -20,3 +20,39 @@ def test_red_light_scenario_over_zenoh_lockstep():
     assert m.infractions == []
     assert m.late_ticks == 0, "in lockstep every tick got the agent's answer"
     assert m.sim_time > 10.0 and m.wall_time > 0.0
+
+
+@pytest.mark.contract
+@pytest.mark.skipif(not maps_dir().is_dir(), reason=f"CARLA maps not found at {maps_dir()}")
+def test_simulator_without_agent_counts_late_ticks_and_finishes(tmp_path):
+    import json
+    import subprocess
+
+    from tests.support.processes import child_env, paas_command
+
+    with running_services(planners=0) as stack:
+        results = tmp_path / "m.json"
+        env = child_env({"PAAS_SIMULATOR_STARTUP_TIMEOUT_S": "0.5"})
+        out = subprocess.run(
+            paas_command(
+                "simulator",
+                "--scenario",
+                "scenarios/jaywalker.yaml",
+                "--session",
+                "no-agent",
+                "--connect",
+                stack.endpoint,
+                "--agent-deadline",
+                "0.005",
+                "--results",
+                str(results),
+            ),
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env=env,
+        )
+    assert out.returncode == 0, out.stderr[-2000:]
+    m = json.loads(results.read_text())
+    assert m["end"] in ("timeout", "blocked") and m["route_completion"] < 5.0, "without an agent the ego brakes"
+    assert m["late_ticks"] >= 0.9 * m["sim_time"] / 0.05, "every unanswered tick counted late"
