@@ -84,7 +84,6 @@ def bench_core(cycles: int, warmup: int = 5) -> list[dict]:
 def bench_round_trip(queries: int) -> dict:
     """Round trip of real queries router -> planner process -> client, minus the planner's compute."""
     from paas.launcher import running_services
-
     from services.planner.client import PlannerClient
 
     req = standard_request(10)
