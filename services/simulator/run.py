@@ -11,9 +11,9 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
+from paas.maps.towns import town_path
 from schemas.session import AgentCommand, GroundTruth, Metrics, Route, Tick
 from services.simulator.scoring.keeper import ScoreKeeper
-from services.simulator.world.network import town_path
 from services.simulator.world.scenario import Scenario
 from services.simulator.world.world import DT, World
 

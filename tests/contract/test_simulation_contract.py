@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from paas.launcher import running_services
+from paas.maps.towns import maps_dir
 from services.simulator.evaluation import resolve, run_on_bus
-from services.simulator.world.network import maps_dir
 
 
 @pytest.mark.contract

@@ -9,11 +9,11 @@ from __future__ import annotations
 import msgspec
 import pytest
 
+from paas.maps.towns import maps_dir
 from services.planner.core.planner import Planner
 from services.planner.pipeline.agent import PipelineAgent
 from services.planner.pipeline.core import CoreConfig, PipelineCore
 from services.simulator.run import SimRun, run_in_process
-from services.simulator.world.network import maps_dir
 from services.simulator.world.scenario import load_scenario
 
 pytestmark = [

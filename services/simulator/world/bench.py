@@ -20,7 +20,8 @@ import time
 import msgspec
 import numpy as np
 
-from services.simulator.world.network import load_town, network_for
+from paas.maps.towns import load_town
+from services.simulator.world.network import network_for
 from services.simulator.world.scenario import Point, Pose, Scenario, TrafficSpec
 from services.simulator.world.world import DT, World
 

@@ -15,16 +15,14 @@ Networks are cached per RoadMap and maps per file (:func:`load_town`), both read
 from __future__ import annotations
 
 import math
-import os
 import weakref
 from dataclasses import dataclass
-from pathlib import Path
 
 import networkx as nx
 import numpy as np
 from scipy.spatial import cKDTree
 
-from paas.maps import DRIVABLE_LANE_TYPES, LaneKey, RoadMap, load_map
+from paas.maps import DRIVABLE_LANE_TYPES, LaneKey, RoadMap
 
 DRIVE = 0
 SIDEWALK = 1
@@ -32,34 +30,6 @@ SIDEWALK = 1
 STRAIGHT, RIGHT, LEFT = 0, 1, 2
 # Signal governing a connector.
 NO_SIGN, STOP_SIGN, YIELD_SIGN = 0, 1, 2
-
-_DEFAULT_MAPS = Path(__file__).resolve().parents[3] / ".." / "shared" / "maps" / "carla"
-_MAP_CACHE: dict[str, RoadMap] = {}
-
-
-def maps_dir() -> Path:
-    """Folder of the CARLA .xodr towns: $PAAS_MAPS_DIR, else shared/maps/carla beside the repository."""
-    env = os.environ.get("PAAS_MAPS_DIR")
-    return Path(env) if env else _DEFAULT_MAPS.resolve()
-
-
-def town_path(town: str) -> Path:
-    """Path of a town's .xodr file (``Town01`` -> maps_dir()/Town01.xodr; a path is used as given)."""
-    p = Path(town)
-    if p.suffix == ".xodr":
-        return p
-    return maps_dir() / f"{town}.xodr"
-
-
-def load_town(town: str) -> RoadMap:
-    """The town's RoadMap, parsed once per process (raises FileNotFoundError when absent)."""
-    path = town_path(town)
-    key = str(path.resolve())
-    if key not in _MAP_CACHE:
-        if not path.is_file():
-            raise FileNotFoundError(f"map {path} not found (set PAAS_MAPS_DIR to the folder of the CARLA .xodr files)")
-        _MAP_CACHE[key] = load_map(path)
-    return _MAP_CACHE[key]
 
 
 @dataclass(frozen=True)

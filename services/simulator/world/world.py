@@ -23,10 +23,11 @@ import numpy as np
 
 from paas.maps import DRIVABLE_LANE_TYPES, RoadMap, RoutingError, plan_route
 from paas.maps import Route as MapRoute
+from paas.maps.towns import load_town
 from schemas.session import Actor, AgentCommand, EgoTruth, GroundTruth, Route
 from services.simulator.world.controller import ControllerParams, TrackingController
 from services.simulator.world.lights import LightController
-from services.simulator.world.network import LaneNetwork, load_town, network_for
+from services.simulator.world.network import LaneNetwork, network_for
 from services.simulator.world.pedestrians import CROSS, WAIT, WALK, Pedestrians, PedestrianSpec
 from services.simulator.world.scenario import PedestrianActor, Scenario, Trigger, VehicleActor
 from services.simulator.world.traffic import (

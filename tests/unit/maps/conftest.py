@@ -1,4 +1,4 @@
-"""Shared fixtures for the map library tests: CARLA towns (loaded once) and small synthetic maps.
+"""Fixtures of the map library tests: small synthetic maps (the CARLA towns come from tests/conftest.py).
 
 Helpers are exposed as fixtures (not imported from this file) so the tests work under any
 pytest import mode and beside other test folders' conftest.py files.
@@ -7,40 +7,8 @@ pytest import mode and beside other test folders' conftest.py files.
 from __future__ import annotations
 
 import textwrap
-from functools import cache
-from pathlib import Path
 
 import pytest
-
-from paas.maps import RoadMap, load_map
-
-# The read-only CARLA maps live in shared/maps/carla beside the repository root.
-CARLA_DIR = Path(__file__).resolve().parents[3] / ".." / "shared" / "maps" / "carla"
-
-
-def _town_path(name: str) -> Path:
-    """Path of a CARLA town, skipping the test loudly when it is not there."""
-    path = CARLA_DIR / f"{name}.xodr"
-    if not path.is_file():
-        pytest.skip(f"CARLA map {name}.xodr not found in {CARLA_DIR.resolve()} (shared/maps/carla is absent)")
-    return path
-
-
-@cache
-def _load(name: str) -> RoadMap:
-    return load_map(_town_path(name))
-
-
-@pytest.fixture(scope="session")
-def town():
-    """``town("Town01")`` -> RoadMap, parsed once per test session (skips if the map is absent)."""
-    return _load
-
-
-@pytest.fixture(scope="session")
-def town_path():
-    """``town_path("Town01")`` -> Path of the .xodr (skips if absent)."""
-    return _town_path
 
 
 @pytest.fixture(scope="session")

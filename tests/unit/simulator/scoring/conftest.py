@@ -12,29 +12,15 @@ from x = 0 with a point every 0.5 m.
 from __future__ import annotations
 
 from functools import cache
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from paas.maps import RoadMap, load_map, parse_xodr
+from paas.maps import RoadMap, parse_xodr
 from schemas.session import Actor, EgoTruth, GroundTruth, Route, TrafficLight
 
-CARLA_DIR = Path(__file__).resolve().parents[4] / ".." / "shared" / "maps" / "carla"
 DT = 0.05
 LANE_Y = -1.75
-
-
-def _town_path(name: str) -> Path:
-    path = CARLA_DIR / f"{name}.xodr"
-    if not path.is_file():
-        pytest.skip(f"CARLA map {name}.xodr not found in {CARLA_DIR.resolve()} (shared/maps/carla is absent)")
-    return path
-
-
-@cache
-def _load(name: str) -> RoadMap:
-    return load_map(_town_path(name))
 
 
 @cache
@@ -55,12 +41,6 @@ def _straight_map(length: float) -> RoadMap:
 </OpenDRIVE>
 """
     return RoadMap(parse_xodr(xml))
-
-
-@pytest.fixture(scope="session")
-def town():
-    """``town("Town01")`` -> RoadMap, parsed once per test session (skips loudly if the map is absent)."""
-    return _load
 
 
 @pytest.fixture(scope="session")

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import textwrap
-from functools import cache
 
 import numpy as np
 import pytest
@@ -17,26 +16,7 @@ import pytest
 from paas.maps import RoadMap, parse_xodr
 from schemas.planner import Trajectory
 from schemas.session import AgentCommand
-from services.simulator.world.network import load_town, town_path
 from services.simulator.world.scenario import Point, Pose, Scenario, TrafficSpec
-
-
-@cache
-def _town(name: str) -> RoadMap:
-    return load_town(name)
-
-
-@pytest.fixture(scope="session")
-def town():
-    """``town("Town01")`` -> RoadMap, parsed once per session (skips when the map is absent)."""
-
-    def get(name: str) -> RoadMap:
-        if not town_path(name).is_file():
-            pytest.skip(f"CARLA map {name}.xodr not found at {town_path(name)} (shared/maps/carla is absent)")
-        return _town(name)
-
-    return get
-
 
 _STRAIGHT = """<?xml version="1.0" encoding="UTF-8"?>
 <OpenDRIVE>

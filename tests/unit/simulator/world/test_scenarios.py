@@ -9,7 +9,7 @@ import msgspec
 import pytest
 
 from paas.maps import DRIVABLE_LANE_TYPES
-from services.simulator.world.network import town_path
+from paas.maps.towns import town_path
 from services.simulator.world.scenario import ScenarioError, load_scenario, parse_scenario, scenario_files
 from services.simulator.world.world import World
 
