@@ -125,11 +125,7 @@ class _Context:
         offsets = self._lateral_offsets()
         lead = self._lead()
         lon = lattice.LonSet()
-        dv = (
-            1.38
-            if len(req.options.speed_offsets) < 2
-            else float(np.min(np.abs(np.diff(sorted(req.options.speed_offsets)))) or 1.38)
-        )
+        dv = self._speed_step()
         lattice.velocity_keeping(lon, st, v_target, self.horizons, self._speed_offsets(v_target, stop_s), offsets)
         if stop_s is not None:
             lattice.stopping(
@@ -237,6 +233,11 @@ class _Context:
         if best is not None:
             self.stats.active_stop = best - front
         return best
+
+    def _speed_step(self) -> float:
+        """Delta s' of the following and merging modes: the spacing of options.speed_offsets (paper: 1.38 m/s)."""
+        offsets = sorted(set(self.req.options.speed_offsets))
+        return float(np.min(np.diff(offsets))) if len(offsets) > 1 else 1.38
 
     def _speed_offsets(self, v_target: float, stop_s: float | None) -> list[float]:
         """Velocity-keeping speed offsets; with a stop ahead also two slow approach speeds (0.3 and 0.6 x
