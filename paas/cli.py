@@ -30,6 +30,7 @@ COMMANDS = {
     "simulator": "services.simulator.cli",
     "sim": "services.simulator.cli",
     "eval": "services.simulator.cli",
+    "record": "services.recorder.cli",
 }
 OPTIONAL = {"paas.maps.cli"}
 

@@ -1,0 +1,41 @@
+"""`paas record OUT.mcap [--keys EXPR] [--connect EP]`: record bus messages into an MCAP file."""
+
+from __future__ import annotations
+
+import argparse
+
+from paas import cli_args
+from paas.config import load_config
+from paas.log import LEVELS
+from services.recorder.config import DEFAULT_KEYS, SERVICE, RecorderConfig
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add `record`."""
+    p = subparsers.add_parser("record", help="record bus messages into an MCAP file")
+    p.add_argument("output", metavar="OUT.mcap", help="MCAP file to write")
+    p.add_argument("--keys", help=f"key expression to record (default {DEFAULT_KEYS})")
+    p.add_argument("--flush-period", type=float, dest="flush_period_s", help="write the open chunk this often, s")
+    p.add_argument("--chunk-size", type=int, help="chunk size, bytes")
+    p.add_argument("--compression", choices=("zstd", "lz4", "none"))
+    p.add_argument("--instance")
+    p.add_argument("--log-level", choices=LEVELS)
+    cli_args.add_zenoh_args(p)
+    cli_args.add_config_arg(p, SERVICE)
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from services.recorder.service import main
+
+    overrides = {
+        "output": args.output,
+        "keys": args.keys,
+        "flush_period_s": args.flush_period_s,
+        "chunk_size": args.chunk_size,
+        "compression": args.compression,
+        "connect": args.connect,
+        "instance": args.instance,
+        "log_level": args.log_level,
+    }
+    return main(load_config(RecorderConfig, SERVICE, file=args.config, overrides=overrides))
