@@ -36,6 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "--agent", choices=("planner", "baseline", "both"), default="planner" if name == "sim" else "both"
         )
         q.add_argument("--in-process", action="store_true", help="run without the bus (same cores, no processes)")
+        q.add_argument("--prediction", action="store_true", help="feed the map-based predictor (in process only)")
         q.add_argument("--json", dest="json_out", help="write the Leaderboard results JSON here")
         q.set_defaults(func=_run_eval)
 

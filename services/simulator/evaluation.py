@@ -32,8 +32,8 @@ def resolve(names: list[str]) -> list[tuple[Path, Scenario]]:
     return [(p, load_scenario(p)) for p in paths]
 
 
-def run_in_process(scenario: Scenario, seed: int, agent: str) -> Metrics:
-    """One run with the cores in this process (no bus)."""
+def run_in_process(scenario: Scenario, seed: int, agent: str, *, prediction: bool = False) -> Metrics:
+    """One run with the cores in this process (no bus); `prediction` adds the map-based predictor."""
     from services.planner.core.planner import Planner
     from services.planner.pipeline.agent import PipelineAgent
     from services.planner.pipeline.baseline import baseline_plan
@@ -44,7 +44,13 @@ def run_in_process(scenario: Scenario, seed: int, agent: str) -> Metrics:
     run = SimRun(scenario, seed, session=f"local-{seed}")
     core = PipelineCore(run.world.roadmap, run.route, CoreConfig(speed_cap=scenario.speed_cap))
     plan = baseline_plan if agent == "baseline" else Planner().plan
-    return loop(run, PipelineAgent(core, plan))
+    predict = None
+    if prediction:
+        from services.prediction import Predictor
+
+        predictor = Predictor(run.world.roadmap)
+        predict = lambda gt: predictor.predict(gt)  # noqa: E731
+    return loop(run, PipelineAgent(core, plan, predict=predict))
 
 
 def run_on_bus(endpoint: str, path: Path, scenario: Scenario, seed: int, agent: str, timeout: float) -> Metrics:
@@ -101,7 +107,9 @@ def run_on_bus(endpoint: str, path: Path, scenario: Scenario, seed: int, agent: 
         return metrics
 
 
-def evaluate(runs, agents, *, in_process: bool, progress=sys.stderr) -> dict[str, list[Metrics]]:
+def evaluate(
+    runs, agents, *, in_process: bool, prediction: bool = False, progress=sys.stderr
+) -> dict[str, list[Metrics]]:
     """Every (scenario, seed) for every agent; metrics per agent, in run order."""
     from contextlib import nullcontext
 
@@ -116,7 +124,7 @@ def evaluate(runs, agents, *, in_process: bool, progress=sys.stderr) -> dict[str
                 for seed in seeds:
                     t = time.perf_counter()
                     if in_process:
-                        m = run_in_process(scenario, seed, agent)
+                        m = run_in_process(scenario, seed, agent, prediction=prediction)
                     else:
                         m = run_on_bus(stack.endpoint, path, scenario, seed, agent, timeout=scenario.timeout * 10 + 60)
                     results[agent].append(m)
@@ -146,9 +154,14 @@ def rtf_table(metrics: list[Metrics]) -> str:
 def main(args: argparse.Namespace) -> int:
     runs = [(p, sc, args.seeds or list(sc.seeds)) for p, sc in resolve(list(args.scenarios))]
     agents = ["planner", "baseline"] if args.agent == "both" else [args.agent]
-    results = evaluate(runs, agents, in_process=args.in_process)
+    if args.prediction and not args.in_process:
+        print("--prediction needs --in-process (no prediction service on the bus yet)", file=sys.stderr)
+        return 2
+    results = evaluate(runs, agents, in_process=args.in_process, prediction=args.prediction)
     for agent, metrics in results.items():
-        print(f"\n== agent: {agent} ({'in process' if args.in_process else 'over Zenoh, lockstep'}) ==")
+        where = "in process" if args.in_process else "over Zenoh, lockstep"
+        pred = ", map-based prediction" if args.prediction else ", constant-velocity obstacles"
+        print(f"\n== agent: {agent} ({where}{pred}) ==")
         print(format_table(metrics))
         print(f"real-time factor per scenario: {rtf_table(metrics)}")
     if args.json_out:

@@ -57,3 +57,11 @@ def test_closed_loop_is_deterministic():
     assert len(fa) == len(fb)
     assert all(msgspec.msgpack.encode(x) == msgspec.msgpack.encode(y) for x, y in zip(fa, fb, strict=True))
     assert (a.route_completion, a.infraction_penalty, a.end) == (b.route_completion, b.infraction_penalty, b.end)
+
+
+def test_closed_loop_with_map_based_prediction():
+    from services.simulator.evaluation import run_in_process as run_scenario
+
+    m = run_scenario(load_scenario("red_light_runner"), 1, "planner", prediction=True)
+    assert m.end == "completed"
+    assert not [i for i in m.infractions if i.kind.startswith("collision")]

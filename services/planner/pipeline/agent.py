@@ -2,18 +2,19 @@
 
 Bus-free, so the Zenoh adapter (`service.py`) and in-process closed loops (tests, quick evaluations)
 share it; `plan` is any callable from PlanRequest to PlanReply — `PlannerClient.plan` over Zenoh, or
-`Planner.plan` in-process. It never stays silent: stale inputs, the ego off the route, a core
+`Planner.plan` in-process; `predict` (optional) gives map-based hypotheses per actor id, used
+instead of the planner's constant-velocity assumption. It never stays silent: stale inputs, the ego off the route, a core
 failure, a planner exception or an error reply all become a braking fallback command.
 """
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 
 import msgspec
 
-from schemas.planner import PlanReply, PlanRequest
+from schemas.planner import PlanReply, PlanRequest, Prediction
 from schemas.session import AgentCommand, GroundTruth
 from services.planner.pipeline.core import PipelineCore, SafeStop, fallback_command
 
@@ -31,8 +32,10 @@ class PipelineAgent:
         fallback_decel: float = 4.0,
         on_request: Callable[[PlanRequest], None] | None = None,
         on_reply: Callable[[PlanReply], None] | None = None,
+        predict: Callable[[GroundTruth], Mapping[str, Sequence[Prediction]]] | None = None,
     ) -> None:
         self.core, self.plan, self.fallback_decel = core, plan, fallback_decel
+        self.predict = predict
         self.on_request, self.on_reply = on_request, on_reply
         self.counts = {"frames": 0, "planned": 0, "held": 0, "fallback": 0, "safe_stop": 0, "errors": 0}
         self._last: AgentCommand | None = None
@@ -66,7 +69,8 @@ class PipelineAgent:
     def _plan(self, gt: GroundTruth, now: float | None) -> AgentCommand:
         core = self.core
         try:
-            request = core.step(gt, now=now)
+            predictions = self.predict(gt) if self.predict is not None else None
+            request = core.step(gt, now=now, predictions=predictions, predictions_stamp=gt.stamp)
         except Exception as exc:  # the core must never silence the agent
             log.exception("pipeline core failed on tick %d", gt.tick)
             self.counts["errors"] += 1
