@@ -31,6 +31,7 @@ COMMANDS = {
     "sim": "services.simulator.cli",
     "eval": "services.simulator.cli",
     "record": "services.recorder.cli",
+    "prediction": "services.prediction.cli",
 }
 OPTIONAL = {"paas.maps.cli"}
 

@@ -28,6 +28,7 @@ MESSAGES: dict[str, type] = {
     "session_map_reply": session.MapReply,
     "session_agent_command": session.AgentCommand,
     "session_metrics": session.Metrics,
+    "session_predictions": session.PredictionSet,
 }
 """File stem -> message type. Every message on the bus is listed here."""
 

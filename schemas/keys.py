@@ -94,3 +94,8 @@ def session_planner_request(session_id: str) -> str:
 def session_planner_reply(session_id: str) -> str:
     """PlanReply the planner answered (recorded for replays)."""
     return session(session_id, "planner", "reply")
+
+
+def session_predictions(session_id: str) -> str:
+    """PredictionSet: per-object hypotheses every frame (the prediction service)."""
+    return session(session_id, "predictions")

@@ -13,7 +13,7 @@ from typing import Annotated, Literal
 import msgspec
 
 from schemas.common import SCHEMA_VERSION, ErrorInfo, Status, Struct
-from schemas.planner import Mode, Trajectory
+from schemas.planner import Mode, Prediction, Trajectory
 
 M = msgspec.Meta
 
@@ -175,3 +175,23 @@ class Metrics(Struct, kw_only=True):
     late_ticks: Annotated[int, M(description="ticks whose agent answer missed the deadline")] = 0
     sim_time: Annotated[float, M(description="s")] = 0.0
     wall_time: Annotated[float, M(description="s")] = 0.0
+
+
+class ObjectPrediction(Struct, kw_only=True):
+    """Hypotheses of one object, in the shape the plan request's `predictions` uses."""
+
+    id: str
+    kind: ActorKind
+    predictions: list[Prediction]
+
+
+class PredictionSet(Struct, kw_only=True):
+    """Predicted futures of the objects of one frame, on `.../predictions`; sample 0 of each at `stamp`."""
+
+    version: int = SCHEMA_VERSION
+    session: str
+    tick: int
+    stamp: Annotated[float, M(description="sim time of the frame predicted from, s")]
+    source: Annotated[str, M(description="'ground_truth' until perception exists, then 'perception'")] = "ground_truth"
+    objects: list[ObjectPrediction] = []
+    skipped: Annotated[dict[str, int], M(description="objects left out, by reason")] = {}

@@ -49,7 +49,7 @@ def run_in_process(scenario: Scenario, seed: int, agent: str, *, prediction: boo
         from services.prediction import Predictor
 
         predictor = Predictor(run.world.roadmap)
-        predict = lambda gt: predictor.predict(gt)  # noqa: E731
+        predict = lambda gt: (predictor.predict(gt), gt.stamp)  # noqa: E731
     return loop(run, PipelineAgent(core, plan, predict=predict))
 
 

@@ -2,8 +2,8 @@
 
 Bus-free, so the Zenoh adapter (`service.py`) and in-process closed loops (tests, quick evaluations)
 share it; `plan` is any callable from PlanRequest to PlanReply — `PlannerClient.plan` over Zenoh, or
-`Planner.plan` in-process; `predict` (optional) gives map-based hypotheses per actor id, used
-instead of the planner's constant-velocity assumption. It never stays silent: stale inputs, the ego off the route, a core
+`Planner.plan` in-process; `predict` (optional) gives map-based hypotheses per actor id and the
+time they are valid from, used (when fresh) instead of the planner's constant-velocity assumption. It never stays silent: stale inputs, the ego off the route, a core
 failure, a planner exception or an error reply all become a braking fallback command.
 """
 
@@ -32,7 +32,7 @@ class PipelineAgent:
         fallback_decel: float = 4.0,
         on_request: Callable[[PlanRequest], None] | None = None,
         on_reply: Callable[[PlanReply], None] | None = None,
-        predict: Callable[[GroundTruth], Mapping[str, Sequence[Prediction]]] | None = None,
+        predict: Callable[[GroundTruth], tuple[Mapping[str, Sequence[Prediction]], float] | None] | None = None,
     ) -> None:
         self.core, self.plan, self.fallback_decel = core, plan, fallback_decel
         self.predict = predict
@@ -69,8 +69,9 @@ class PipelineAgent:
     def _plan(self, gt: GroundTruth, now: float | None) -> AgentCommand:
         core = self.core
         try:
-            predictions = self.predict(gt) if self.predict is not None else None
-            request = core.step(gt, now=now, predictions=predictions, predictions_stamp=gt.stamp)
+            found = self.predict(gt) if self.predict is not None else None
+            predictions, stamp = found if found is not None else (None, None)
+            request = core.step(gt, now=now, predictions=predictions, predictions_stamp=stamp)
         except Exception as exc:  # the core must never silence the agent
             log.exception("pipeline core failed on tick %d", gt.tick)
             self.counts["errors"] += 1

@@ -22,7 +22,7 @@ from paas import bus
 from paas.log import setup_logging
 from paas.maps import RoadMap, parse_xodr
 from schemas import keys
-from schemas.session import AgentCommand, GroundTruth, MapReply, MapRequest, Route, Tick
+from schemas.session import AgentCommand, GroundTruth, MapReply, MapRequest, PredictionSet, Route, Tick
 from services.planner.client import PlannerClient
 from services.planner.pipeline.agent import PipelineAgent
 from services.planner.pipeline.baseline import baseline_plan
@@ -74,6 +74,7 @@ class Pipeline:
         self.core: PipelineCore | None = None
         self.road_map: RoadMap | None = None
         self.agent: PipelineAgent | None = None
+        self._predictions: PredictionSet | None = None
 
     # -- callbacks (Zenoh threads: never block) --------------------------------------------
     def _on_tick(self, tick: Tick) -> None:
@@ -84,6 +85,17 @@ class Pipeline:
     def _on_route(self, route: Route) -> None:
         self._route = route
         self._route_new.set()
+
+    def _on_predictions(self, ps: PredictionSet) -> None:
+        if self._predictions is None or ps.stamp >= self._predictions.stamp:
+            self._predictions = ps
+
+    def _latest_predictions(self, gt: GroundTruth):
+        """The newest PredictionSet as {id: hypotheses} with its stamp (the core judges freshness)."""
+        ps = self._predictions
+        if ps is None or ps.stamp > gt.stamp + 1e-9:
+            return None
+        return {o.id: o.predictions for o in ps.objects}, ps.stamp
 
     def _on_ground_truth(self, gt: GroundTruth) -> None:
         self._latest.put(gt)
@@ -183,8 +195,10 @@ class Pipeline:
             fallback_decel=cfg.fallback_decel,
             on_request=self.req_pub.put,
             on_reply=self.rep_pub.put,
+            predict=self._latest_predictions,
         )
         log.info("route: %d points, %.0f m, %d lane changes", len(route.x), route.length, len(self.core.model.changes))
+        rt.subscribe(keys.session_predictions(sid), PredictionSet, self._on_predictions)
         rt.subscribe(keys.session_ground_truth(sid), GroundTruth, self._on_ground_truth)
         worker = threading.Thread(target=self._work, name="pipeline-worker", daemon=True)
         worker.start()

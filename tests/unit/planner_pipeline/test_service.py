@@ -126,6 +126,7 @@ def test_pipeline_answers_every_frame_with_a_plan_or_a_braking_fallback(bench):
 
         # Stale ground truth against the clock: a braking fallback, no request.
         bus.publish(sim, clock, Tick(session=SID, tick=40, stamp=2.0))
+        time.sleep(0.3)  # the clock and the frame travel on different keys: let the clock arrive first
         bus.publish(sim, truth, _frame(2, 0.10))
         cmd = got["cmd"].get(timeout=10.0)
         assert (cmd.tick, cmd.status, cmd.mode) == (2, "fallback", "emergency_stop")
