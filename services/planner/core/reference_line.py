@@ -347,12 +347,6 @@ class ReferenceLine:
             s, d, s_dot, s_ddot, d_dot, d_ddot = (float(np.ravel(q)[0]) for q in (s, d, s_dot, s_ddot, d_dot, d_ddot))
         return FrenetState(s=s, s_dot=s_dot, s_ddot=s_ddot, d=d, d_dot=d_dot, d_ddot=d_ddot)
 
-    def curvature_ahead(self, s_from: float, s_to: float) -> float:
-        """Largest |curvature| of the line over [s_from, s_to] (1/m)."""
-        lo = np.searchsorted(self.table_s, s_from)
-        hi = max(np.searchsorted(self.table_s, s_to), lo + 1)
-        return float(np.max(np.abs(self.table_kappa[lo:hi]))) if hi > lo else 0.0
-
     def interpolate_per_point(self, values, s):
         """Per-input-point values (e.g. road bounds) interpolated at arc lengths s."""
         return np.interp(s, self.input_s, values)

@@ -116,9 +116,6 @@ class PipelineAgent:
         self.counts["fallback"] += 1
         if self.counts["fallback"] & (self.counts["fallback"] - 1) == 0:
             log.warning("tick %d: braking fallback (%s)", gt.tick, note)
-        return fallback_command(core_session(self.core, gt), gt.tick, gt.stamp, gt.ego, note, decel=self.fallback_decel)
-
-
-def core_session(core: PipelineCore, gt: GroundTruth) -> str:
-    """The session id commands carry: the route's, else the frame's."""
-    return core.session or gt.session
+        return fallback_command(
+            self.core.session or gt.session, gt.tick, gt.stamp, gt.ego, note, decel=self.fallback_decel
+        )
