@@ -11,7 +11,9 @@ and prints its Leaderboard scores. Everything is stopped cleanly at the end.
 from __future__ import annotations
 
 import argparse
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -102,8 +104,8 @@ def closed_loop(client: PlannerClient, steps: int = 70) -> str:
     )
 
 
-def scenario_run(endpoint: str, name: str = "red_light_queue", seed: int = 1) -> str:
-    """One simulator scenario closed loop over Zenoh (simulator + pipeline processes), with its scores."""
+def scenario_run(stack, name: str = "red_light_queue", seed: int = 1) -> str:
+    """One simulator scenario closed loop over Zenoh (simulator + pipeline processes), recorded, with its scores."""
     from services.simulator.evaluation import resolve, run_on_bus
     from services.simulator.scoring.report import format_table
 
@@ -113,13 +115,31 @@ def scenario_run(endpoint: str, name: str = "red_light_queue", seed: int = 1) ->
         " over Zenoh, lockstep ...",
         flush=True,
     )
-    m = run_on_bus(endpoint, path, scenario, seed, "planner", timeout=300.0)
+    recording = Path(tempfile.gettempdir()) / f"paas-demo-{name}.mcap"
+    m = run_on_bus(stack.endpoint, path, scenario, seed, "planner", timeout=300.0, record=(recording, stack.watch))
+    counts = _channel_counts(recording)
     infr = ", ".join(f"{i.kind} at {i.stamp:.1f} s" for i in m.infractions) or "none"
     return (
         f"  {m.end}: route completion {m.route_completion:.1f} %, infraction penalty {m.infraction_penalty:.2f},"
         f" driving score {m.driving_score:.1f}; infractions: {infr}; {m.sim_time:.1f} s simulated in"
-        f" {m.wall_time:.1f} s, {m.late_ticks} late ticks\n" + format_table([m])
+        f" {m.wall_time:.1f} s, {m.late_ticks} late ticks\n"
+        + format_table([m])
+        + f"\n  recording: {recording} ({', '.join(f'{k} {v}' for k, v in sorted(counts.items()))})"
     )
+
+
+def _channel_counts(path: Path) -> dict[str, int]:
+    """Messages per channel (last key part) of an MCAP file."""
+    from mcap.reader import make_reader
+
+    counts: dict[str, int] = {}
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    stats, channels = summary.statistics, summary.channels
+    for cid, n in stats.channel_message_counts.items():
+        topic = channels[cid].topic.split("/", 3)[-1]
+        counts[topic] = n
+    return counts
 
 
 def run(args: argparse.Namespace) -> int:
@@ -132,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
                 reply = client.plan(req)
                 print(describe(title, reply, (time.perf_counter() - t0) * 1e3), flush=True)
             print(closed_loop(client), flush=True)
-        print(scenario_run(stack.endpoint), flush=True)
+        print(scenario_run(stack), flush=True)
     print("\nall services stopped cleanly.")
     return 0
 

@@ -53,13 +53,39 @@ def run_in_process(scenario: Scenario, seed: int, agent: str, *, prediction: boo
     return loop(run, PipelineAgent(core, plan, predict=predict))
 
 
-def run_on_bus(endpoint: str, path: Path, scenario: Scenario, seed: int, agent: str, timeout: float) -> Metrics:
-    """One run as real processes on the router at `endpoint`: a simulator and a pipeline on a new session."""
+def run_on_bus(
+    endpoint: str, path: Path, scenario: Scenario, seed: int, agent: str, timeout: float, *, record=None
+) -> Metrics:
+    """One run as real processes on the router at `endpoint`: a simulator and a pipeline on a new session.
+
+    `record` = (mcap path, LivelinessWatch of the router): a recorder captures the whole session first.
+    """
     from paas.launcher import ServiceProcess, paas_command
+    from schemas import keys
 
     sid = f"{scenario.name.replace('_', '-')}-s{seed}-{uuid.uuid4().hex[:6]}"
     with tempfile.TemporaryDirectory(prefix="paas-eval-") as tmp:
         results = Path(tmp) / "metrics.json"
+        recorder = None
+        if record is not None:
+            out, watch = record
+            instance = f"rec-{sid}"
+            recorder = ServiceProcess(
+                instance,
+                paas_command(
+                    "record",
+                    str(out),
+                    "--keys",
+                    keys.session_all(sid),
+                    "--connect",
+                    endpoint,
+                    "--instance",
+                    instance,
+                    "--log-level",
+                    "warning",
+                ),
+            )
+            watch.wait_for(keys.alive("recorder", instance), timeout=30.0, proc=recorder)
         sim = ServiceProcess(
             f"simulator-{sid}",
             paas_command(
@@ -99,6 +125,9 @@ def run_on_bus(endpoint: str, path: Path, scenario: Scenario, seed: int, agent: 
         finally:
             pipe.stop()
             sim.stop()
+            if recorder is not None:
+                recorder.stop()  # SIGTERM: the recorder writes the MCAP summary
+                recorder.cleanup()
         if not results.exists():
             raise RuntimeError(f"{sid}: the simulator wrote no results:\n{sim.log()[-4000:]}\n{pipe.log()[-4000:]}")
         metrics = msgspec.convert(json.loads(results.read_text()), Metrics)

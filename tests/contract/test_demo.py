@@ -19,4 +19,6 @@ def test_demo_runs_and_shows_planner_answers():
     assert "mode following" in text and "served by" in text
     assert "70 cycles, 70 ok" in text, "the closed loop over Zenoh was answered every cycle"
     assert "completed: route completion 100.0 %" in text, "the closed-loop scenario completed its route"
+    rec = next(line for line in text.splitlines() if "recording:" in line)
+    assert ".mcap" in rec and "ground_truth" in rec and "agent/trajectory" in rec, rec
     assert "all services stopped cleanly" in text
