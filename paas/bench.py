@@ -5,7 +5,11 @@ from __future__ import annotations
 import argparse
 import importlib
 
-BENCHES = {"planner": "services.planner.bench:main", "sim": "services.simulator.world.bench:main"}
+BENCHES = {
+    "planner": "services.planner.bench:main",
+    "prediction": "services.prediction.quality:main",
+    "sim": "services.simulator.world.bench:main",
+}
 """Benchmark entry points, `module:function(argv) -> int | None`, imported only when run."""
 
 

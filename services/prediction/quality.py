@@ -294,6 +294,11 @@ def evaluate(
     for name in scenarios:
         for seed in seeds if seeds else [load_scenario(name).seed]:
             run_scenario(name, seed, seconds, every, horizon, dt, junction_radius, result)
+    for r in result.runs:
+        mine = [s for s in result.samples if s["scenario"] == r["scenario"] and s["seed"] == r["seed"]]
+        for model in MODELS:
+            agg = aggregate([s[model] for s in mine])
+            r[model] = {"min_fde3": agg["min_fde3"], "fde3": agg["fde3"], "miss": agg["miss"]}
     rows: dict[str, dict[str, dict[str, float]]] = {}
     for model in MODELS:
         rows[model] = {}
