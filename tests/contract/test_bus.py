@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import signal
 import threading
+import time
 
 import msgspec
 import pytest
@@ -171,7 +172,14 @@ def test_zenoh_sends_each_query_to_every_non_complete_queryable(router):
     try:
         other.declare_queryable(key, lambda q: q.reply(q.key_expr, b"a"), complete=False)
         b = router.session.declare_queryable(key, lambda q: q.reply(q.key_expr, b"b"), complete=False)
-        assert sorted(ask(router.session, b"?", key=key).ok) == [b"a", b"b"]
+        # The remote declaration needs a moment to reach the router; once it has, every query gets both.
+        deadline = time.monotonic() + 5.0
+        answers = sorted(ask(router.session, b"?", key=key).ok)
+        while answers != [b"a", b"b"] and time.monotonic() < deadline:
+            time.sleep(0.05)
+            answers = sorted(ask(router.session, b"?", key=key).ok)
+        assert answers == [b"a", b"b"]
+        assert all(sorted(ask(router.session, b"?", key=key).ok) == [b"a", b"b"] for _ in range(20))
         b.undeclare()
     finally:
         other.close()  # closes its queryable too (no undeclare first: see bus.Served.close)
