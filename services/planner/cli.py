@@ -10,8 +10,6 @@ from pathlib import Path
 import msgspec
 
 from paas import cli_args
-from paas.config import load_config
-from paas.log import LEVELS
 from services.planner.config import SERVICE, PlannerServiceConfig
 
 EXIT_ERROR_STATUS = 1
@@ -21,10 +19,7 @@ EXIT_NO_REPLY = 3
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the `planner` and `plan` sub-commands."""
     p = subparsers.add_parser("planner", help="run a planner replica", description="Run one planner replica.")
-    cli_args.add_zenoh_args(p)
-    cli_args.add_config_arg(p, SERVICE)
-    p.add_argument("--instance", help="replica id (default <hostname>-<pid>)")
-    p.add_argument("--log-level", choices=LEVELS)
+    cli_args.add_service_args(p, SERVICE)
     p.set_defaults(func=_run_service)
 
     q = subparsers.add_parser(
@@ -42,8 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _run_service(args: argparse.Namespace) -> int:
     from services.planner.service import main
 
-    overrides = {"connect": args.connect, "instance": args.instance, "log_level": args.log_level}
-    return main(load_config(PlannerServiceConfig, SERVICE, file=args.config, overrides=overrides))
+    return cli_args.run_service(args, SERVICE, PlannerServiceConfig, main)
 
 
 def _run_plan(args: argparse.Namespace) -> int:

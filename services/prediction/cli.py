@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 
 from paas import cli_args
-from paas.config import load_config
-from paas.log import LEVELS
 from services.prediction.config import SERVICE, PredictionConfig
 
 
@@ -14,20 +12,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the `prediction` sub-command."""
     p = subparsers.add_parser("prediction", help="predict a session's objects (dense lane graph + pure pursuit)")
     p.add_argument("--session", help="session id")
-    p.add_argument("--instance")
-    p.add_argument("--log-level", choices=LEVELS)
-    cli_args.add_zenoh_args(p)
-    cli_args.add_config_arg(p, SERVICE)
+    cli_args.add_service_args(p, SERVICE)
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
     from services.prediction.service import main
 
-    overrides = {
-        "session": args.session,
-        "connect": args.connect,
-        "instance": args.instance,
-        "log_level": args.log_level,
-    }
-    return main(load_config(PredictionConfig, SERVICE, file=args.config, overrides=overrides))
+    return cli_args.run_service(args, SERVICE, PredictionConfig, main, "session")

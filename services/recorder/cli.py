@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 
 from paas import cli_args
-from paas.config import load_config
-from paas.log import LEVELS
 from services.recorder.config import DEFAULT_KEYS, SERVICE, RecorderConfig
 
 
@@ -18,24 +16,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--flush-period", type=float, dest="flush_period_s", help="write the open chunk this often, s")
     p.add_argument("--chunk-size", type=int, help="chunk size, bytes")
     p.add_argument("--compression", choices=("zstd", "lz4", "none"))
-    p.add_argument("--instance")
-    p.add_argument("--log-level", choices=LEVELS)
-    cli_args.add_zenoh_args(p)
-    cli_args.add_config_arg(p, SERVICE)
+    cli_args.add_service_args(p, SERVICE)
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
     from services.recorder.service import main
 
-    overrides = {
-        "output": args.output,
-        "keys": args.keys,
-        "flush_period_s": args.flush_period_s,
-        "chunk_size": args.chunk_size,
-        "compression": args.compression,
-        "connect": args.connect,
-        "instance": args.instance,
-        "log_level": args.log_level,
-    }
-    return main(load_config(RecorderConfig, SERVICE, file=args.config, overrides=overrides))
+    return cli_args.run_service(
+        args, SERVICE, RecorderConfig, main, "output", "keys", "flush_period_s", "chunk_size", "compression"
+    )

@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 
 from paas import cli_args
-from paas.config import load_config
-from paas.log import LEVELS
 from services.simulator.config import SERVICE, SimulatorConfig
 
 
@@ -19,10 +17,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--realtime", action="store_true", help="real-time mode instead of lockstep")
     p.add_argument("--agent-deadline", type=float, dest="agent_deadline_s", help="lockstep deadline, s (0: none)")
     p.add_argument("--results", help="write the final metrics as JSON here")
-    p.add_argument("--instance")
-    p.add_argument("--log-level", choices=LEVELS)
-    cli_args.add_zenoh_args(p)
-    cli_args.add_config_arg(p, SERVICE)
+    cli_args.add_service_args(p, SERVICE)
     p.set_defaults(func=_run_service)
 
     for name, helptext in (
@@ -44,18 +39,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _run_service(args: argparse.Namespace) -> int:
     from services.simulator.service import main
 
-    overrides = {
-        "scenario": args.scenario,
-        "session": args.session,
-        "seed": args.seed,
-        "connect": args.connect,
-        "instance": args.instance,
-        "log_level": args.log_level,
-        "agent_deadline_s": args.agent_deadline_s,
-        "results": args.results,
-        "lockstep": False if args.realtime else None,
-    }
-    return main(load_config(SimulatorConfig, SERVICE, file=args.config, overrides=overrides))
+    return cli_args.run_service(
+        args,
+        SERVICE,
+        SimulatorConfig,
+        main,
+        "scenario",
+        "session",
+        "seed",
+        "agent_deadline_s",
+        "results",
+        lockstep=False if args.realtime else None,
+    )
 
 
 def _run_eval(args: argparse.Namespace) -> int:

@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 
 from paas import cli_args
-from paas.config import load_config
-from paas.log import LEVELS
 from services.planner.pipeline.config import SERVICE, PipelineConfig
 
 
@@ -19,26 +17,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "every frame and publish the agent's trajectory (a braking fallback when planning fails).",
     )
     p.add_argument("--session", help="session id (required here or in the config / PAAS_PIPELINE_SESSION)")
-    cli_args.add_zenoh_args(p)
-    cli_args.add_config_arg(p, SERVICE)
-    p.add_argument("--instance", help="instance id (default <hostname>-<pid>)")
+    cli_args.add_service_args(p, SERVICE)
     p.add_argument("--planner-timeout", type=float, dest="planner_timeout_s", help="seconds to wait for a plan")
     p.add_argument("--speed-cap", type=float, dest="speed_cap", help="scenario speed cap, m/s")
     p.add_argument("--agent", choices=("planner", "baseline"), help="planner (default) or the IDM baseline")
-    p.add_argument("--log-level", choices=LEVELS)
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
     from services.planner.pipeline.service import main
 
-    overrides = {
-        "session": args.session,
-        "connect": args.connect,
-        "instance": args.instance,
-        "planner_timeout_s": args.planner_timeout_s,
-        "speed_cap": args.speed_cap,
-        "log_level": args.log_level,
-        "agent": args.agent,
-    }
-    return main(load_config(PipelineConfig, SERVICE, file=args.config, overrides=overrides))
+    return cli_args.run_service(
+        args, SERVICE, PipelineConfig, main, "session", "planner_timeout_s", "speed_cap", "agent"
+    )
