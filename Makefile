@@ -14,7 +14,8 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
-## The main job: a router and a planner as real processes, answering example queries over Zenoh.
+## The main job: compose.yaml's services under the local runner (`paas up`): one closed-loop scenario
+## recorded to MCAP, its scores printed, example planner queries answered over Zenoh beside it.
 demo: setup
 	$(PY) -m paas.cli demo
 

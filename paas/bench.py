@@ -9,6 +9,11 @@ BENCHES = {
     "planner": "services.planner.bench:main",
     "prediction": "services.prediction.quality:main",
     "sim": "services.simulator.world.bench:main",
+    "localization": "services.localization.bench:main",
+    "recorder": "services.recorder.load_bench:main",
+    "faults": "paas.runner.faults:main",
+    "lidar": "services.simulator.sensors.lidar_bench:main",
+    "perception": "services.perception.bench:main",
 }
 """Benchmark entry points, `module:function(argv) -> int | None`, imported only when run."""
 

@@ -25,13 +25,20 @@ COMMANDS = {
     "health": "paas.health",
     "bench": "paas.bench",
     "demo": "paas.demo",
+    "up": "paas.runner.cli",
     "map": "paas.maps.cli",
     "pipeline": "services.planner.pipeline.cli",
     "simulator": "services.simulator.cli",
     "sim": "services.simulator.cli",
     "eval": "services.simulator.cli",
     "record": "services.recorder.cli",
+    "export": "services.recorder.export",
+    "render": "services.recorder.render",
+    "replay": "services.recorder.replay",
+    "foxglove": "services.recorder.bridge",
     "prediction": "services.prediction.cli",
+    "perception": "services.perception.cli",
+    "localization": "services.localization.cli",
 }
 OPTIONAL = {"paas.maps.cli"}
 

@@ -1,23 +1,22 @@
-"""`paas demo`: the main job on the embedded defaults.
+"""`paas demo` (`make demo`): the whole deployment of compose.yaml under the local runner (`paas up`).
 
-Starts a Zenoh router and a planner as real processes on a free loopback port, sends the planner
-example scenes over Zenoh (the standard benchmark scene, a red light, a slower lead, a parked car
-with a free lane beside it, a boxed-in ego), prints each answer, drives the parked-car scene closed
-loop through the service (every cycle a real query; the ego follows the plan), then runs one
-simulator scenario on a CARLA town closed loop (simulator + pipeline + planner processes, lockstep)
-and prints its Leaderboard scores. Everything is stopped cleanly at the end.
+The runner starts the router, planner, recorder, simulator, prediction and pipeline as real processes
+on a free loopback port, in compose's dependency order, each once healthy (liveliness token). The
+simulator runs one scenario on a CARLA town closed loop (lockstep), recorded to MCAP. Beside it the
+demo sends the planner example scenes over Zenoh (the standard benchmark scene, a red light, a slower
+lead, a parked car with a free lane beside it, a boxed-in ego), prints each answer and drives the
+parked-car scene closed loop through the service (every cycle a real query; the ego follows the plan).
+At the end: the scenario's Leaderboard scores, the recording's path and channels; everything stopped.
 """
 
 from __future__ import annotations
 
 import argparse
-import tempfile
+import threading
 import time
-from pathlib import Path
 
 import numpy as np
 
-from paas.launcher import running_services
 from services.planner.client import PlannerClient
 from services.planner.scenarios import rollout, standard_request, straight_request, vehicle
 
@@ -104,60 +103,67 @@ def closed_loop(client: PlannerClient, steps: int = 70) -> str:
     )
 
 
-def scenario_run(stack, name: str = "red_light_queue", seed: int = 1) -> str:
-    """One simulator scenario closed loop over Zenoh (simulator + pipeline processes), recorded, with its scores."""
-    from services.simulator.evaluation import resolve, run_on_bus
-    from services.simulator.scoring.report import format_table
-
-    ((path, scenario),) = resolve([name])
-    print(
-        f"\n* closed-loop scenario {name} (seed {seed}) on {scenario.town}: simulator + pipeline + planner"
-        " over Zenoh, lockstep ...",
-        flush=True,
-    )
-    recording = Path(tempfile.gettempdir()) / f"paas-demo-{name}.mcap"
-    m = run_on_bus(stack.endpoint, path, scenario, seed, "planner", timeout=300.0, record=(recording, stack.watch))
-    counts = _channel_counts(recording)
-    infr = ", ".join(f"{i.kind} at {i.stamp:.1f} s" for i in m.infractions) or "none"
-    return (
-        f"  {m.end}: route completion {m.route_completion:.1f} %, infraction penalty {m.infraction_penalty:.2f},"
-        f" driving score {m.driving_score:.1f}; infractions: {infr}; {m.sim_time:.1f} s simulated in"
-        f" {m.wall_time:.1f} s, {m.late_ticks} late ticks\n"
-        + format_table([m])
-        + f"\n  recording: {recording} ({', '.join(f'{k} {v}' for k, v in sorted(counts.items()))})"
-    )
-
-
-def _channel_counts(path: Path) -> dict[str, int]:
-    """Messages per channel (last key part) of an MCAP file."""
-    from mcap.reader import make_reader
-
-    counts: dict[str, int] = {}
-    with open(path, "rb") as f:
-        summary = make_reader(f).get_summary()
-    stats, channels = summary.statistics, summary.channels
-    for cid, n in stats.channel_message_counts.items():
-        topic = channels[cid].topic.split("/", 3)[-1]
-        counts[topic] = n
-    return counts
+def examples(endpoint: str) -> str:
+    """The example scenes, then the parked-car closed loop, against the running planner."""
+    out = []
+    with PlannerClient(connect=[endpoint], timeout=5.0) as client:
+        for title, req in scenes():
+            t0 = time.perf_counter()
+            reply = client.plan(req)
+            out.append(describe(title, reply, (time.perf_counter() - t0) * 1e3))
+        out.append(closed_loop(client))
+    return "\n".join(out)
 
 
 def run(args: argparse.Namespace) -> int:
-    print("PaaS demo: starting a Zenoh router and a planner (real processes on loopback) ...", flush=True)
-    with running_services(planners=1) as stack:
-        print(f"router at {stack.endpoint}; planner ready (liveliness token seen)\n", flush=True)
-        with PlannerClient(connect=[stack.endpoint], timeout=5.0) as client:
-            for title, req in scenes():
-                t0 = time.perf_counter()
-                reply = client.plan(req)
-                print(describe(title, reply, (time.perf_counter() - t0) * 1e3), flush=True)
-            print(closed_loop(client), flush=True)
-        print(scenario_run(stack), flush=True)
-    print("\nall services stopped cleanly.")
-    return 0
+    from paas.runner import cli
+    from paas.runner.supervisor import Supervisor
+
+    up = argparse.Namespace(
+        compose=args.compose, scenario=args.scenario, session=None, out=args.out, services=None, scale=[]
+    )
+    plan, root, env = cli.build(up)
+    for folder in plan.folders:
+        folder.mkdir(parents=True, exist_ok=True)
+    session = env["PAAS_SESSION"]
+    print(
+        f"PaaS demo: `paas up` runs compose.yaml as local processes ({', '.join(r.id for r in plan.replicas)}),"
+        f" bus {plan.endpoint}; session {session}, scenario {env.get('PAAS_SCENARIO', 'red_light_queue')}."
+        "\nWhile the scenario drives closed loop, example scenes are sent to the same planner over Zenoh.\n",
+        flush=True,
+    )
+    sup = Supervisor(plan, cwd=root, until="simulator", quiet=set(plan.services()))
+    failure: list[BaseException] = []
+
+    def client() -> None:
+        try:
+            while not sup.healthy("planner"):
+                if sup.wait_stopping(0.05):
+                    return
+            sup.emit("demo", "planner healthy (liveliness token seen); example queries:")
+            sup.emit("demo", examples(plan.endpoint))
+        except BaseException as exc:  # reported below, the demo fails
+            failure.append(exc)
+            sup.emit("demo", f"example queries failed: {type(exc).__name__}: {exc}")
+
+    worker = threading.Thread(target=client, name="demo-client", daemon=True)
+    worker.start()
+    code = sup.run()
+    worker.join(timeout=30.0)
+    print(cli.summary(sup, plan, "simulator", session), flush=True)
+    if code == 0 and not failure and not sup.error:
+        print("\nall services stopped cleanly.")
+        return 0
+    print(f"\ndemo failed (exit {code}){': ' + sup.error.splitlines()[0] if sup.error else ''}")
+    return code or 1
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the `demo` sub-command."""
-    p = subparsers.add_parser("demo", help="start a router and a planner and show planner answers", description=__doc__)
+    p = subparsers.add_parser(
+        "demo", help="run compose.yaml locally (paas up): one scenario, example planner answers", description=__doc__
+    )
+    p.add_argument("--scenario", default="red_light_queue", help="scenario name (default red_light_queue)")
+    p.add_argument("--compose", default=None, help="compose file (default ./compose.yaml)")
+    p.add_argument("--out", default=None, help="folder for the recording and results (default: compose's ./out)")
     p.set_defaults(func=run)

@@ -59,10 +59,20 @@ def child_env(extra: dict[str, str] | None = None) -> dict[str, str]:
 
 
 class ServiceProcess:
-    """One child process with stdout and stderr in a log file; `stop()` is SIGTERM, then SIGKILL."""
+    """One child process with stdout and stderr in a log file; `stop()` is SIGTERM, then SIGKILL.
+
+    `new_session=True` starts it in its own session and process group (`paas up` stops its children
+    itself, in order, instead of letting a terminal's Ctrl-C hit them all at once).
+    """
 
     def __init__(
-        self, name: str, argv: Sequence[str], *, env: dict[str, str] | None = None, cwd: Path | None = None
+        self,
+        name: str,
+        argv: Sequence[str],
+        *,
+        env: dict[str, str] | None = None,
+        cwd: Path | None = None,
+        new_session: bool = False,
     ) -> None:
         self.name = name
         self.argv = list(argv)
@@ -75,6 +85,7 @@ class ServiceProcess:
             stdin=subprocess.DEVNULL,
             stdout=self._log,
             stderr=subprocess.STDOUT,
+            start_new_session=new_session,  # own process group: a terminal's Ctrl-C reaches only the parent
         )
 
     @property

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import msgspec
 
-from schemas import planner, session
+from schemas import navigation, perception, planner, session
 from schemas.common import ERROR_CODES, SCHEMA_VERSION
 
 OUT_DIR = Path(__file__).resolve().parent / "jsonschema"
@@ -29,6 +29,13 @@ MESSAGES: dict[str, type] = {
     "session_agent_command": session.AgentCommand,
     "session_metrics": session.Metrics,
     "session_predictions": session.PredictionSet,
+    "session_lidar": perception.LidarSweep,
+    "session_detections": perception.Detections,
+    "session_tracks": perception.TrackedObjects,
+    "session_gnss": navigation.GnssFix,
+    "session_imu": navigation.ImuSample,
+    "session_speedometer": navigation.SpeedSample,
+    "session_ego_estimate": navigation.EgoEstimate,
 }
 """File stem -> message type. Every message on the bus is listed here."""
 

@@ -99,3 +99,40 @@ def session_planner_reply(session_id: str) -> str:
 def session_predictions(session_id: str) -> str:
     """PredictionSet: per-object hypotheses every frame (the prediction service)."""
     return session(session_id, "predictions")
+
+
+# Perception channels (schemas/perception.py has their messages).
+def session_lidar(session_id: str) -> str:
+    """LidarSweep: one full LiDAR rotation (the simulator's sensor), 10 Hz."""
+    return session(session_id, "sensors", "lidar")
+
+
+def session_detections(session_id: str) -> str:
+    """Detections: objects found in one sweep, body frame (the perception service)."""
+    return session(session_id, "perception", "detections")
+
+
+def session_tracks(session_id: str) -> str:
+    """TrackedObjects: tracked moving objects S_mo, map frame (the perception service)."""
+    return session(session_id, "perception", "tracks")
+
+
+# Navigation sensors and the localization estimate (schemas/navigation.py has their messages).
+def session_gnss(session_id: str) -> str:
+    """GnssFix: the simulator's GNSS (10 Hz by default)."""
+    return session(session_id, "sensors", "gnss")
+
+
+def session_imu(session_id: str) -> str:
+    """ImuSample: accelerometer, gyroscope and compass (20 Hz by default)."""
+    return session(session_id, "sensors", "imu")
+
+
+def session_speedometer(session_id: str) -> str:
+    """SpeedSample: the speedometer."""
+    return session(session_id, "sensors", "speedometer")
+
+
+def session_ego_estimate(session_id: str) -> str:
+    """EgoEstimate: the localization service's ego state with covariance, at the IMU rate."""
+    return session(session_id, "localization", "estimate")

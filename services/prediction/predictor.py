@@ -26,9 +26,10 @@ from collections import Counter
 
 import numpy as np
 
-from paas.maps import RoadMap
+from paas.maps import DRIVABLE_LANE_TYPES, LaneKey, RoadMap
 from schemas.planner import MAX_HYPOTHESES, Prediction
 from schemas.session import Actor, GroundTruth
+from services.prediction import longitudinal as lon
 from services.prediction.graph import DenseLaneGraph, build_dense_graph
 from services.prediction.matching import NodeMatcher
 from services.prediction.paths import BranchPath, branch_paths
@@ -57,6 +58,9 @@ class Predictor:
         start_probability: float = 0.1,
         start_accel: float = 1.0,
         max_hypotheses: int = MAX_HYPOTHESES,
+        interaction: bool = True,
+        idm: lon.IdmParams | None = None,
+        default_speed_limit: float = 11.0,
     ) -> None:
         self.graph = graph or build_dense_graph(
             road_map,
@@ -73,6 +77,19 @@ class Predictor:
         self.start_probability = start_probability
         self.start_accel = start_accel
         self.max_hypotheses = max_hypotheses
+        self.interaction = interaction
+        self.idm = idm or lon.IdmParams()
+        g = self.graph
+        limits = {}
+        for lane in road_map.lanes_of_type(DRIVABLE_LANE_TYPES):
+            known = lane.speed[np.isfinite(lane.speed)]
+            limits[lane.key] = float(np.median(known)) if len(known) else math.nan
+        lane_limit = np.array([limits.get(k, math.nan) for k in g.lane_keys], float)
+        lane_limit = np.where(np.isfinite(lane_limit) & (lane_limit > 0), lane_limit, default_speed_limit)
+        self.node_limit = lane_limit[g.lane] if g.n_nodes else np.zeros(0)
+        kappa = lon.lane_curvatures(g.heading, g.s, g.lane, len(g.lane_keys)) if g.n_nodes else np.zeros(0)
+        self.node_curve_speed = lon.curve_speeds(kappa, self.idm.a_lat)[g.lane] if g.n_nodes else np.zeros(0)
+        self._lane_nodes_cache: dict[str, int | None] = {}
         self.stats: Counter[str] = Counter()
         self.totals: Counter[str] = Counter()
         self.last_paths: dict[str, list[BranchPath]] = {}
@@ -120,7 +137,7 @@ class Predictor:
                 out[actor.id] = [self._still(actor, n, dt)]
             else:
                 self.stats["skipped_kind"] += 1
-        self._vehicles(vehicles, cv, out, horizon, n, dt)
+        self._vehicles(vehicles, cv, out, horizon, n, dt, gt)
         if cv:
             xs, ys, yaws = constant_velocity(
                 np.array([q.x for q in cv]),
@@ -150,6 +167,59 @@ class Predictor:
     def _still(actor: Actor, n: int, dt: float, p: float = 1.0) -> Prediction:
         return Prediction(probability=p, dt=dt, x=[actor.x] * (n + 1), y=[actor.y] * (n + 1), yaw=[actor.yaw] * (n + 1))
 
+    def _stop_node(self, lane: str, x: float, y: float) -> int | None:
+        """The node of controlled lane ``'road:section:lane'`` nearest to its stop-line point (None: unknown lane)."""
+        key = f"{lane}@{x:.2f},{y:.2f}"
+        if key not in self._lane_nodes_cache:
+            node = None
+            try:
+                road, section, lane_id = lane.split(":")
+                li = self.graph.lane_index(LaneKey(road, int(section), int(lane_id)))
+            except (ValueError, KeyError):
+                li = None
+            if li is not None:
+                a, b = int(self.graph.lane_first[li]), int(self.graph.lane_last[li]) + 1
+                node = a + int(np.argmin((self.graph.x[a:b] - x) ** 2 + (self.graph.y[a:b] - y) ** 2))
+            self._lane_nodes_cache[key] = node
+        return self._lane_nodes_cache[key]
+
+    def _stop_flags(self, gt: GroundTruth) -> np.ndarray:
+        """Per node: 0, or 1 = stop line of a red light, 2 = of a yellow light."""
+        flags = np.zeros(self.graph.n_nodes, np.int8)
+        for light in gt.traffic_lights:
+            code = {"red": 1, "yellow": 2}.get(str(light.state))
+            if code is None:
+                continue
+            for lane, x, y in zip(light.lanes, light.stop_x, light.stop_y, strict=False):
+                node = self._stop_node(lane, float(x), float(y))
+                if node is not None:
+                    flags[node] = code
+        return flags
+
+    def _speeds(self, N, valid, S, me, occ, users, v, a, length, flags) -> np.ndarray:
+        """(H, n + 1) IDM speed profiles of the hypotheses (paths N, arc lengths S; see longitudinal)."""
+        p, H = self.idm, len(N)
+        rows = np.arange(H)
+        occupant = np.where(valid, occ[N], -1)
+        j = lon.first_hit((occupant >= 0) & (occupant != me[:, None]))
+        who = occupant[rows, np.maximum(j, 0)]
+        u_v, u_len = users
+        lead_gap = np.where(j > 0, S[rows, np.maximum(j, 0)] - 0.5 * (length + u_len[who]), np.inf)
+        lead_v = np.where(j > 0, u_v[who], 0.0)
+        light = np.where(valid, flags[N], 0)
+        js = lon.first_hit(light > 0)
+        stop_gap = np.where(js > 0, S[rows, np.maximum(js, 0)] - 0.5 * length, np.inf)
+        need = v * v / (2.0 * np.maximum(stop_gap - p.s0_stop, 0.1))
+        kind = light[rows, np.maximum(js, 0)]
+        obey = np.where(kind == 1, need <= p.hard_decel, need <= p.b)
+        stop_gap = np.where(obey, stop_gap, np.inf)
+        free = np.minimum(lead_gap, stop_gap) > p.free_distance
+        cruise = lon.cruise_speeds(v, a, self.node_limit[N[:, 0]], free, p)
+        vt = np.minimum(cruise[:, None], self.node_curve_speed[N])
+        S = np.where(valid, S, np.inf)
+        speeds, _ = lon.idm_profiles(S, vt, v, lead_gap, lead_v, stop_gap, self._n, self._dt, p, a0=a)
+        return speeds
+
     def _vehicles(
         self,
         vehicles: list[Actor],
@@ -158,20 +228,32 @@ class Predictor:
         horizon: float,
         n: int,
         dt: float,
+        gt: GroundTruth | None = None,
     ) -> None:
         if not vehicles:
             return
         self.stats["vehicle"] += len(vehicles)
-        nodes = self.matcher.match_many(
-            np.array([q.x for q in vehicles]), np.array([q.y for q in vehicles]), np.array([q.yaw for q in vehicles])
-        )
+        ego = gt.ego if gt is not None else None
+        xs_ = [q.x for q in vehicles] + ([ego.x] if ego is not None else [])
+        ys_ = [q.y for q in vehicles] + ([ego.y] if ego is not None else [])
+        yaws_ = [q.yaw for q in vehicles] + ([ego.yaw] if ego is not None else [])
+        matched = self.matcher.match_many(np.array(xs_), np.array(ys_), np.array(yaws_))
+        nodes = matched[: len(vehicles)]
         g = self.graph
+        # Road users by node, for the leaders of the interaction model (index = position in xs_).
+        occ = np.full(g.n_nodes, -1, np.int64)
+        for i, node in enumerate(matched):
+            if node is not None:
+                occ[node] = i
+        u_v = np.array([max(q.v, 0.0) for q in vehicles] + ([max(ego.v, 0.0)] if ego is not None else []))
+        u_len = np.array([q.length for q in vehicles] + ([ego.length] if ego is not None else []))
         # One batch of rollouts for every path hypothesis of every vehicle.
         px: list[np.ndarray] = []
         py: list[np.ndarray] = []
+        pn: list[np.ndarray] = []
         rows: list[tuple[str, float]] = []
-        x0, y0, yaw0, v0, a0 = [], [], [], [], []
-        for actor, node in zip(vehicles, nodes, strict=True):
+        x0, y0, yaw0, v0, a0, me, lens = [], [], [], [], [], [], []
+        for k, (actor, node) in enumerate(zip(vehicles, nodes, strict=True)):
             if node is None:
                 self.stats["off_map"] += 1
                 cv.append(actor)
@@ -179,7 +261,7 @@ class Predictor:
             v = max(actor.v, 0.0)
             stopped = v < self.stop_speed
             a = max(actor.a, self.start_accel) if stopped else actor.a
-            paths = self.paths_for(node, v, a, horizon)
+            paths = self.paths_for(node, v, max(a, 0.0) if self.interaction else a, horizon)
             self.last_paths[actor.id] = paths
             if stopped:
                 self.stats["stopped"] += 1
@@ -192,17 +274,32 @@ class Predictor:
             for path, p in zip(paths, probs, strict=True):
                 px.append(g.x[path.nodes])
                 py.append(g.y[path.nodes])
+                pn.append(path.nodes)
                 rows.append((actor.id, p))
                 x0.append(actor.x)
                 y0.append(actor.y)
                 yaw0.append(actor.yaw)
                 v0.append(v)
                 a0.append(a)
+                me.append(k)
+                lens.append(actor.length)
         if not rows:
             return
-        X, Y, _ = padded_paths(px, py, g.step, extra=int(20 / g.step) + 12)
+        X, Y, plen = padded_paths(px, py, g.step, extra=int(20 / g.step) + 12)
+        v0a, a0a = np.array(v0), np.array(a0)
+        speeds = None
+        if self.interaction:
+            m = int(plen.max())
+            N = np.zeros((len(pn), m), np.int64)
+            valid = np.arange(m)[None, :] < plen[:, None]
+            N[valid] = np.concatenate(pn)
+            seg = np.hypot(np.diff(X[:, :m], axis=1), np.diff(Y[:, :m], axis=1))
+            S = np.concatenate([np.zeros((len(pn), 1)), np.cumsum(seg, axis=1)], axis=1)
+            self._n, self._dt = n, dt
+            flags = self._stop_flags(gt) if gt is not None else np.zeros(g.n_nodes, np.int8)
+            speeds = self._speeds(N, valid, S, np.array(me), occ, (u_v, u_len), v0a, a0a, np.array(lens), flags)
         xs, ys, yaws = pure_pursuit(
-            X, Y, np.array(x0), np.array(y0), np.array(yaw0), np.array(v0), np.array(a0), n, dt, spacing=g.step
+            X, Y, np.array(x0), np.array(y0), np.array(yaw0), v0a, a0a, n, dt, spacing=g.step, speeds=speeds
         )
         for i, (aid, p) in enumerate(rows):
             out[aid].append(Prediction(probability=p, dt=dt, x=xs[i].tolist(), y=ys[i].tolist(), yaw=yaws[i].tolist()))

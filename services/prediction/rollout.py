@@ -82,11 +82,16 @@ def pure_pursuit(
     ld_max: float = 12.0,
     kappa_max: float = 0.35,
     window: int = 10,
+    speeds: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Roll out H hypotheses along paths (X, Y: (H, M), points ~``spacing`` m apart); returns (H, n+1) x, y, yaw."""
+    """Roll out H hypotheses along paths (X, Y: (H, M), points ~``spacing`` m apart); returns (H, n+1) x, y, yaw.
+
+    ``speeds`` (H, n + 1), when given, is each hypothesis' speed profile (e.g. from
+    :mod:`~services.prediction.longitudinal`); otherwise constant acceleration ``a`` from ``v0``.
+    """
     h, m = X.shape
     r = np.arange(h)
-    v = speed_profile(v0, a, n, dt)
+    v = speed_profile(v0, a, n, dt) if speeds is None else np.asarray(speeds, float)
     x, y, yaw = (np.asarray(q, float).copy() for q in (x0, y0, yaw0))
     out_x, out_y, out_yaw = np.empty((h, n + 1)), np.empty((h, n + 1)), np.empty((h, n + 1))
     out_x[:, 0], out_y[:, 0], out_yaw[:, 0] = x, y, yaw

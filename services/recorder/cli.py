@@ -16,6 +16,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--flush-period", type=float, dest="flush_period_s", help="write the open chunk this often, s")
     p.add_argument("--chunk-size", type=int, help="chunk size, bytes")
     p.add_argument("--compression", choices=("zstd", "lz4", "none"))
+    p.add_argument(
+        "--no-map", dest="fetch_maps", action="store_const", const=False, help="do not query and record session maps"
+    )
     cli_args.add_service_args(p, SERVICE)
     p.set_defaults(func=_run)
 
@@ -24,5 +27,14 @@ def _run(args: argparse.Namespace) -> int:
     from services.recorder.service import main
 
     return cli_args.run_service(
-        args, SERVICE, RecorderConfig, main, "output", "keys", "flush_period_s", "chunk_size", "compression"
+        args,
+        SERVICE,
+        RecorderConfig,
+        main,
+        "output",
+        "keys",
+        "flush_period_s",
+        "chunk_size",
+        "compression",
+        "fetch_maps",
     )

@@ -38,4 +38,6 @@ class RecorderConfig:
     )
     chunk_size: int = field(default=1024 * 1024, metadata=about("chunk size before compression, bytes", at_least(1)))
     compression: Compression = field(default="zstd", metadata=about("chunk compression"))
+    fetch_maps: bool = field(default=True, metadata=about("query and record each session's map once"))
+    map_timeout_s: float = field(default=5.0, metadata=about("timeout of that map query, s", positive))
     log_level: LogLevel = field(default="info", metadata=about("log level"))

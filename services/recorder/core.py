@@ -42,7 +42,6 @@ Compression = Literal["zstd", "lz4", "none"]
 _COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 
 _PROBE = "x"
-_KEY_TYPES: list[tuple[Callable[[str], str], type]] = []
 
 
 def _suffix(make_key: Callable[[str], str]) -> str:
@@ -50,21 +49,34 @@ def _suffix(make_key: Callable[[str], str]) -> str:
     return make_key(_PROBE)[len(keys.session(_PROBE)) + 1 :]
 
 
-def _key_table() -> list[tuple[str, str, type]]:
-    """(key suffix, schema name, type), longest suffix first; names are schemas.jsonschema_export's."""
-    from schemas import planner, session
+SESSION_CHANNELS: tuple[tuple[str, str], ...] = (
+    ("session_clock", "session_tick"),
+    ("session_ground_truth", "session_ground_truth"),
+    ("session_route", "session_route"),
+    ("session_metrics", "session_metrics"),
+    ("session_agent_trajectory", "session_agent_command"),
+    ("session_planner_request", "plan_request"),
+    ("session_planner_reply", "plan_reply"),
+    ("session_predictions", "session_predictions"),
+    ("session_map", "session_map_reply"),  # a queryable: the recorder queries it once per session
+    ("session_lidar", "session_lidar"),
+    ("session_detections", "session_detections"),
+    ("session_tracks", "session_tracks"),
+    ("session_gnss", "session_gnss"),
+    ("session_imu", "session_imu"),
+    ("session_speedometer", "session_speedometer"),
+    ("session_ego_estimate", "session_ego_estimate"),
+)
+"""(schemas.keys helper, schemas.jsonschema_export.MESSAGES name) of every typed session channel."""
 
-    by_type = {t: name for name, t in MESSAGES.items()}
-    pairs = [
-        (keys.session_clock, session.Tick),
-        (keys.session_ground_truth, session.GroundTruth),
-        (keys.session_route, session.Route),
-        (keys.session_metrics, session.Metrics),
-        (keys.session_agent_trajectory, session.AgentCommand),
-        (keys.session_planner_request, planner.PlanRequest),
-        (keys.session_planner_reply, planner.PlanReply),
+
+def _key_table() -> list[tuple[str, str, type]]:
+    """(key suffix, schema name, type), longest suffix first; channels whose helper or message is absent skipped."""
+    table = [
+        (_suffix(getattr(keys, helper)), name, MESSAGES[name])
+        for helper, name in SESSION_CHANNELS
+        if hasattr(keys, helper) and name in MESSAGES
     ]
-    table = [(_suffix(make), by_type[t], t) for make, t in pairs]
     return sorted(table, key=lambda row: -len(row[0]))
 
 
@@ -77,6 +89,14 @@ def message_type_of(key: str) -> tuple[str, type] | None:
         if key == suffix or key.endswith("/" + suffix):
             return name, type_
     return None
+
+
+def session_id_of(key: str) -> str | None:
+    """The session id of a key below keys.SESSION_PREFIX, else None."""
+    prefix = keys.SESSION_PREFIX + "/"
+    if not key.startswith(prefix):
+        return None
+    return key[len(prefix) :].split("/", 1)[0] or None
 
 
 class _Stamped(msgspec.Struct):

@@ -32,6 +32,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         )
         q.add_argument("--in-process", action="store_true", help="run without the bus (same cores, no processes)")
         q.add_argument("--prediction", action="store_true", help="feed the map-based predictor (in process only)")
+        q.add_argument(
+            "--ground-truth-ego",
+            dest="localization",
+            action="store_false",
+            help="drive on the true ego state (default: on the localization filter's estimate)",
+        )
         q.add_argument("--json", dest="json_out", help="write the Leaderboard results JSON here")
         q.set_defaults(func=_run_eval)
 

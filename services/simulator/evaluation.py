@@ -32,13 +32,17 @@ def resolve(names: list[str]) -> list[tuple[Path, Scenario]]:
     return [(p, load_scenario(p)) for p in paths]
 
 
-def run_in_process(scenario: Scenario, seed: int, agent: str, *, prediction: bool = False) -> Metrics:
-    """One run with the cores in this process (no bus); `prediction` adds the map-based predictor."""
+def run_in_process(
+    scenario: Scenario, seed: int, agent: str, *, prediction: bool = False, localization: bool = True
+) -> Metrics:
+    """One run with the cores in this process (no bus); `prediction` adds the map-based predictor;
+    `localization` (default) drives on the localization filter's estimate of the simulated GNSS/IMU/
+    speedometer instead of the true ego state."""
     from services.planner.core.planner import Planner
     from services.planner.pipeline.agent import PipelineAgent
     from services.planner.pipeline.baseline import baseline_plan
     from services.planner.pipeline.core import CoreConfig, PipelineCore
-    from services.simulator.run import SimRun
+    from services.simulator.run import InProcessLocalization, SimRun
     from services.simulator.run import run_in_process as loop
 
     run = SimRun(scenario, seed, session=f"local-{seed}")
@@ -50,13 +54,23 @@ def run_in_process(scenario: Scenario, seed: int, agent: str, *, prediction: boo
 
         predictor = Predictor(run.world.roadmap)
         predict = lambda gt: (predictor.predict(gt), gt.stamp)  # noqa: E731
-    return loop(run, PipelineAgent(core, plan, predict=predict))
+    localize = InProcessLocalization(run) if localization else None
+    return loop(run, PipelineAgent(core, plan, predict=predict, localize=localize))
 
 
 def run_on_bus(
-    endpoint: str, path: Path, scenario: Scenario, seed: int, agent: str, timeout: float, *, record=None
+    endpoint: str,
+    path: Path,
+    scenario: Scenario,
+    seed: int,
+    agent: str,
+    timeout: float,
+    *,
+    record=None,
+    localization: bool = True,
 ) -> Metrics:
-    """One run as real processes on the router at `endpoint`: a simulator and a pipeline on a new session.
+    """One run as real processes on the router at `endpoint`: a simulator and a pipeline on a new session,
+    plus (`localization`, default) the localization service, whose estimate the pipeline drives on.
 
     `record` = (mcap path, LivelinessWatch of the router): a recorder captures the whole session first.
     """
@@ -104,6 +118,12 @@ def run_on_bus(
                 "warning",
             ),
         )
+        loc = None
+        if localization:
+            loc = ServiceProcess(
+                f"localization-{sid}",
+                paas_command("localization", "--session", sid, "--connect", endpoint, "--log-level", "warning"),
+            )
         pipe = ServiceProcess(
             f"pipeline-{sid}",
             paas_command(
@@ -116,6 +136,8 @@ def run_on_bus(
                 agent,
                 "--speed-cap",
                 str(scenario.speed_cap),
+                "--ego-source",
+                "estimate" if localization else "ground_truth",
                 "--log-level",
                 "warning",
             ),
@@ -125,6 +147,8 @@ def run_on_bus(
         finally:
             pipe.stop()
             sim.stop()
+            if loc is not None:
+                loc.stop()
             if recorder is not None:
                 recorder.stop()  # SIGTERM: the recorder writes the MCAP summary
                 recorder.cleanup()
@@ -133,11 +157,13 @@ def run_on_bus(
         metrics = msgspec.convert(json.loads(results.read_text()), Metrics)
         sim.cleanup()
         pipe.cleanup()
+        if loc is not None:
+            loc.cleanup()
         return metrics
 
 
 def evaluate(
-    runs, agents, *, in_process: bool, prediction: bool = False, progress=sys.stderr
+    runs, agents, *, in_process: bool, prediction: bool = False, localization: bool = True, progress=sys.stderr
 ) -> dict[str, list[Metrics]]:
     """Every (scenario, seed) for every agent; metrics per agent, in run order."""
     from contextlib import nullcontext
@@ -153,9 +179,17 @@ def evaluate(
                 for seed in seeds:
                     t = time.perf_counter()
                     if in_process:
-                        m = run_in_process(scenario, seed, agent, prediction=prediction)
+                        m = run_in_process(scenario, seed, agent, prediction=prediction, localization=localization)
                     else:
-                        m = run_on_bus(stack.endpoint, path, scenario, seed, agent, timeout=scenario.timeout * 10 + 60)
+                        m = run_on_bus(
+                            stack.endpoint,
+                            path,
+                            scenario,
+                            seed,
+                            agent,
+                            timeout=scenario.timeout * 10 + 60,
+                            localization=localization,
+                        )
                     results[agent].append(m)
                     done += 1
                     bar = "#" * round(30 * done / total)
@@ -186,10 +220,12 @@ def main(args: argparse.Namespace) -> int:
     if args.prediction and not args.in_process:
         print("--prediction needs --in-process (no prediction service on the bus yet)", file=sys.stderr)
         return 2
-    results = evaluate(runs, agents, in_process=args.in_process, prediction=args.prediction)
+    localization = getattr(args, "localization", True)
+    results = evaluate(runs, agents, in_process=args.in_process, prediction=args.prediction, localization=localization)
     for agent, metrics in results.items():
         where = "in process" if args.in_process else "over Zenoh, lockstep"
         pred = ", map-based prediction" if args.prediction else ", constant-velocity obstacles"
+        pred += ", estimated ego state" if localization else ", true ego state"
         print(f"\n== agent: {agent} ({where}{pred}) ==")
         print(format_table(metrics))
         print(f"real-time factor per scenario: {rtf_table(metrics)}")

@@ -8,12 +8,15 @@ follower), for tests and quick evaluations; the service (`service.py`) runs the 
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 
+from paas.maps.geodesy import GeoReference
 from paas.maps.towns import town_path
 from schemas.session import AgentCommand, GroundTruth, Metrics, Route, Tick
 from services.simulator.scoring.keeper import ScoreKeeper
+from services.simulator.sensors.navigation import NavigationSensors
 from services.simulator.world.scenario import Scenario
 from services.simulator.world.world import DT, World
 
@@ -37,6 +40,19 @@ class SimRun:
         )
         self._gt = self.world.ground_truth(session)
         self.keeper.update(self._gt)
+        nav = dataclasses.replace(scenario.navigation, rear_to_centre=self.world.vehicle_params.rear_to_centre)
+        self.sensors = NavigationSensors(
+            nav, GeoReference.of(self.world.roadmap), seed=self.seed, session=session, dt=DT
+        )
+        self._nav = self._sample_navigation()
+
+    def _sample_navigation(self) -> list:
+        e = self._gt.ego
+        return self.sensors.sample(self.world.tick, self.world.time, e.x, e.y, e.yaw, e.v)
+
+    def navigation(self) -> list:
+        """The GNSS / speedometer / IMU messages measured at the current tick (publishing order, IMU last)."""
+        return self._nav
 
     @property
     def tick_index(self) -> int:
@@ -73,11 +89,31 @@ class SimRun:
         self.world.step(DT, command)
         self._gt = self.world.ground_truth(self.session)
         self.keeper.update(self._gt)
+        self._nav = self._sample_navigation()
         return self._gt
 
     def metrics(self) -> Metrics:
         """Running (or, once finished, final) scores."""
         return self.keeper.metrics()
+
+
+class InProcessLocalization:
+    """The localization core fed with a run's navigation sensors: `localize` of PipelineAgent, in process.
+
+    Called once per frame: pushes the tick's GNSS / speedometer / IMU messages and returns the estimate."""
+
+    def __init__(self, run: SimRun, config=None) -> None:
+        from services.localization.core import Localizer
+
+        self.run = run
+        self.localizer = Localizer(GeoReference.of(run.world.roadmap), config, session=run.session)
+        self.estimates: list = []
+
+    def __call__(self, _gt: GroundTruth):
+        est = self.localizer.push_all(self.run.navigation())
+        if est is not None:
+            self.estimates.append((est, self.run.ground_truth().ego))
+        return est
 
 
 Agent = Callable[[GroundTruth], AgentCommand | None]

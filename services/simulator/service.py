@@ -3,7 +3,9 @@
 Per session `sid` (keys from schemas.keys):
   queryables  `session_map(sid)` (MapReply: the town's OpenDRIVE text), `session_route(sid)` (Route);
   out         `session_route(sid)` once at start, `session_clock(sid)` (Tick) and
-              `session_ground_truth(sid)` (GroundTruth) every 0.05 s tick, `session_metrics(sid)` (Metrics,
+              `session_ground_truth(sid)` (GroundTruth) every 0.05 s tick, the navigation sensors
+              `session_gnss(sid)` / `session_speedometer(sid)` / `session_imu(sid)` at their rates
+              (schemas/navigation.py; the IMU last in a tick), `session_metrics(sid)` (Metrics,
               every `metrics_period_s` and the final one), all with CongestionControl.BLOCK;
   in          `session_agent_trajectory(sid)` (AgentCommand).
 Lockstep (default): tick k+1 is simulated only once the agent's command for tick k arrived or
@@ -25,6 +27,7 @@ from paas import bus
 from paas.log import setup_logging
 from schemas import keys
 from schemas.common import ErrorInfo
+from schemas.navigation import GnssFix, ImuSample, SpeedSample
 from schemas.session import AgentCommand, MapReply, Metrics
 from services.simulator.config import SERVICE, SimulatorConfig
 from services.simulator.run import SimRun
@@ -80,6 +83,11 @@ def run_session(run: SimRun, rt: bus.ServiceRuntime, config: SimulatorConfig) ->
     rt.serve(keys.session_route(sid), lambda _payload: route_bytes, on_error)
     clock = rt.publisher(keys.session_clock(sid), block=True)
     truth = rt.publisher(keys.session_ground_truth(sid), block=True)
+    nav_pubs = {
+        GnssFix: rt.publisher(keys.session_gnss(sid), block=True),
+        SpeedSample: rt.publisher(keys.session_speedometer(sid), block=True),
+        ImuSample: rt.publisher(keys.session_imu(sid), block=True),
+    }
     metrics_pub = rt.publisher(keys.session_metrics(sid), block=True)
     rt.publisher(keys.session_route(sid), block=True).put(run.route)
     box = CommandBox()
@@ -97,6 +105,8 @@ def run_session(run: SimRun, rt: bus.ServiceRuntime, config: SimulatorConfig) ->
         k = run.tick_index
         clock.put(run.tick(lockstep=config.lockstep))
         truth.put(run.ground_truth())
+        for m in run.navigation():  # GNSS, speedometer, then IMU: an estimate follows each IMU sample
+            nav_pubs[type(m)].put(m)
         if config.lockstep:
             command = box.wait_for(k, deadline)
             late = command is None

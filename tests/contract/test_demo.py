@@ -1,24 +1,54 @@
-"""`paas demo` (the README's main job) runs end to end with real processes and prints planner answers."""
+"""`make demo` (`paas demo`): compose.yaml under the local runner, one recorded closed-loop scenario, planner answers."""
 
 from __future__ import annotations
 
+import re
 import subprocess
+from pathlib import Path
 
 import pytest
+from mcap.reader import make_reader
 
-from tests.support.processes import child_env, paas_command
+from tests.support.processes import REPO, child_env, paas_command
 
 
 @pytest.mark.contract
-def test_demo_runs_and_shows_planner_answers():
-    out = subprocess.run(paas_command("demo"), capture_output=True, text=True, timeout=240, env=child_env())
-    assert out.returncode == 0, out.stderr[-3000:]
+@pytest.mark.timeout(240)
+def test_demo_runs_the_compose_services_and_a_recorded_scenario(tmp_path: Path):
+    out = subprocess.run(
+        paas_command("demo", "--out", str(tmp_path)),
+        capture_output=True,
+        text=True,
+        timeout=220,
+        env=child_env(),
+        cwd=REPO,
+    )
+    assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-3000:]
     text = out.stdout
+    # the runner started every compose service in dependency order, each once the one before was healthy
+    started = re.findall(r"^up\s+\| started (\S+) \(pid \d+\)", text, re.M)
+    assert started == ["router", "planner", "recorder", "simulator", "prediction", "localization", "pipeline"], started
+    assert started.index("simulator") > max(started.index("planner"), started.index("recorder"))
+    assert started.index("pipeline") > started.index("localization") > started.index("simulator")
+    for name in started:
+        assert re.search(rf"^up\s+\| {name} healthy after", text, re.M), name
+    # the example queries against the same planner
     assert text.count("status ok") >= 4, text
     assert "status fallback, mode emergency_stop" in text, "the boxed-in scene falls back"
     assert "mode following" in text and "served by" in text
     assert "70 cycles, 70 ok" in text, "the closed loop over Zenoh was answered every cycle"
+    # the scenario's results and the recording
     assert "completed: route completion 100.0 %" in text, "the closed-loop scenario completed its route"
-    rec = next(line for line in text.splitlines() if "recording:" in line)
-    assert ".mcap" in rec and "ground_truth" in rec and "agent/trajectory" in rec, rec
+    assert "restarts: none" in text
+    rec = next(line for line in text.splitlines() if line.startswith("recording:"))
+    path = Path(rec.split()[1])
+    assert path.parent == tmp_path and path.suffix == ".mcap", rec
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    counts = summary.statistics.channel_message_counts
+    topics = {summary.channels[c].topic.split("/", 3)[-1]: n for c, n in counts.items()}
+    assert topics.get("agent/trajectory", 0) > 100 and topics.get("ground_truth", 0) > 100, topics
+    assert topics.get("predictions", 0) > 0, "the prediction service ran in the loop"
+    cmds = re.search(r"agent commands: (\d+): (\d+) from the planner", text)
+    assert cmds and int(cmds[2]) >= 0.95 * int(cmds[1]), "the planner answered (nearly) every tick, not safe stops"
     assert "all services stopped cleanly" in text

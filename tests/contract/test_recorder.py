@@ -16,7 +16,7 @@ from paas import bus
 from paas.launcher import Stack, running_services
 from schemas import keys
 from schemas.jsonschema_export import MESSAGES, render
-from schemas.session import EgoTruth, GroundTruth, Metrics, Tick
+from schemas.session import EgoTruth, GroundTruth, MapReply, Metrics, Tick
 from services.recorder.core import read_messages
 from tests.support.processes import REPO, ServiceProcess, paas_command
 
@@ -123,3 +123,35 @@ def test_sigkill_keeps_complete_chunks(stack: Stack, tmp_path: Path) -> None:
     for got in per_topic.values():
         assert got[:N] == list(range(N))  # every flushed message survived
         assert got == list(range(len(got)))  # and nothing after them is torn or out of order
+
+
+def test_records_the_session_map_once(stack: Stack, tmp_path: Path) -> None:
+    """The map is a queryable (not published): the recorder queries it once per session and records it."""
+    sid = "rec-map"
+    reply = bus.encode(MapReply(town="TownX", xodr="<OpenDRIVE/>"))
+    queryable = stack.session.declare_queryable(keys.session_map(sid), lambda q: q.reply(q.key_expr, reply))
+    out = tmp_path / "map.mcap"
+    proc = _start_recorder(stack, out, "rec-map")
+    try:
+        _publish(stack, sid, range(5))
+        _wait_for_messages(out, 3 * 5 + 1)
+        assert proc.terminate() == 0, proc.log()
+    finally:
+        queryable.undeclare()
+        proc.stop()
+        proc.cleanup()
+    maps = [(c.topic, s.name, m.data) for s, c, m in read_messages(out) if c.topic == keys.session_map(sid)]
+    assert maps == [(keys.session_map(sid), "session_map_reply", reply)]
+
+
+@pytest.mark.timeout(120)
+def test_no_message_lost_under_the_realistic_load_mix(tmp_path: Path) -> None:
+    """`paas bench recorder` for 5 s: LiDAR 0.8 MB and camera 0.7 MB at 10 Hz, 2,000 small messages/s."""
+    from services.recorder.load_bench import run
+
+    result = run(5.0, out=tmp_path / "load.mcap")
+    assert result["recorder_exit"] == 0, result["recorder_log_tail"]
+    for name, stream in result["streams"].items():
+        assert stream["published"] == round(stream["rate_hz"] * 5.0), name
+        assert (stream["recorded"], stream["lost"], stream["duplicates"]) == (stream["published"], 0, 0), name
+    assert result["file_bytes"] > 5 * (8 + 7) * 1e5  # the payloads are random bytes: no compression hides them

@@ -1,7 +1,8 @@
 """Closed-loop scenarios: the simulator world and scorer, the planner pipeline and the planner core.
 
 In process (the same cores the services run, without the bus) for speed; one run over real Zenoh
-processes lives in tests/contract/test_simulation_contract.py.
+processes lives in tests/contract/test_simulation_contract.py. The agent drives on the localization
+filter's estimate of the simulated GNSS / IMU / speedometer (the default), not on the true ego state.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from paas.maps.towns import maps_dir
 from services.planner.core.planner import Planner
 from services.planner.pipeline.agent import PipelineAgent
 from services.planner.pipeline.core import CoreConfig, PipelineCore
-from services.simulator.run import SimRun, run_in_process
+from services.simulator.run import InProcessLocalization, SimRun, run_in_process
 from services.simulator.world.scenario import load_scenario
 
 pytestmark = [
@@ -22,11 +23,12 @@ pytestmark = [
 ]
 
 
-def drive(name: str, seed: int | None = None):
+def drive(name: str, seed: int | None = None, *, ground_truth_ego: bool = False):
     scenario = load_scenario(name)
     run = SimRun(scenario, seed, session="test")
     core = PipelineCore(run.world.roadmap, run.route, CoreConfig(speed_cap=scenario.speed_cap))
-    agent = PipelineAgent(core, Planner().plan)
+    localize = None if ground_truth_ego else InProcessLocalization(run)
+    agent = PipelineAgent(core, Planner().plan, localize=localize)
     frames = []
 
     def record(gt):
@@ -42,6 +44,8 @@ def test_stops_for_red_light_behind_queue_without_infraction():
     assert m.infractions == [], [i.kind for i in m.infractions]
     assert min(gt.ego.v for gt in frames[40:]) < 0.3, "it stopped (behind the queue at the red light)"
     assert agent.counts["planned"] + agent.counts["held"] > 0.9 * agent.counts["frames"]
+    assert 0 < agent.counts["localizing"] < 40, "held still only until the filter converged"
+    assert frames[agent.counts["localizing"] - 1].ego.v < 0.05, "the ego stood still until then"
 
 
 def test_pedestrian_from_behind_parked_car_is_not_hit():

@@ -5,6 +5,12 @@ share it; `plan` is any callable from PlanRequest to PlanReply — `PlannerClien
 `Planner.plan` in-process; `predict` (optional) gives map-based hypotheses per actor id and the
 time they are valid from, used (when fresh) instead of the planner's constant-velocity assumption. It never stays silent: stale inputs, the ego off the route, a core
 failure, a planner exception or an error reply all become a braking fallback command.
+
+`localize` (optional; called once per frame) gives the localization filter's newest EgoEstimate:
+when set, the ego state comes from the estimate, never from `GroundTruth.ego` (the frame's actors
+still do, until perception). While there is no estimate, it is not converged or older than
+`max_input_age_s`, the agent holds the ego still (an empty trajectory: brake and hold the wheel; counted
+`localizing`).
 """
 
 from __future__ import annotations
@@ -14,11 +20,32 @@ from collections.abc import Callable, Mapping, Sequence
 
 import msgspec
 
-from schemas.planner import PlanReply, PlanRequest, Prediction
-from schemas.session import AgentCommand, GroundTruth
+from schemas.navigation import EgoEstimate
+from schemas.planner import PlanReply, PlanRequest, Prediction, Trajectory
+from schemas.session import AgentCommand, EgoTruth, GroundTruth
 from services.planner.pipeline.core import PipelineCore, SafeStop, fallback_command
 
 log = logging.getLogger("paas.pipeline")
+
+
+STOPPED_V = 0.5  # m/s: below this a trajectory's curvature samples are dyaw/ds with ds -> 0
+
+
+def _steady_curvature(traj: Trajectory) -> Trajectory:
+    """The trajectory with its curvature held from the last sample faster than STOPPED_V.
+
+    Where a plan comes to a stop, its curvature is a ratio of vanishing increments (dyaw/ds): the
+    tracking controller reads it to place the rear axle and would steer after noise (seen when the
+    plan starts off the lane centre, as it does on an estimated ego pose)."""
+    v, kappa = traj.v, traj.kappa
+    if len(kappa) != len(v) or not kappa or min(v) >= STOPPED_V:
+        return traj
+    fast = [i for i, vi in enumerate(v) if vi >= STOPPED_V]
+    out = list(kappa)
+    hold = kappa[fast[-1]] if fast else 0.0
+    for i in range((fast[-1] + 1) if fast else 0, len(out)):
+        out[i] = hold
+    return msgspec.structs.replace(traj, kappa=out)
 
 
 class PipelineAgent:
@@ -33,22 +60,69 @@ class PipelineAgent:
         on_request: Callable[[PlanRequest], None] | None = None,
         on_reply: Callable[[PlanReply], None] | None = None,
         predict: Callable[[GroundTruth], tuple[Mapping[str, Sequence[Prediction]], float] | None] | None = None,
+        localize: Callable[[GroundTruth], EgoEstimate | None] | None = None,
     ) -> None:
         self.core, self.plan, self.fallback_decel = core, plan, fallback_decel
         self.predict = predict
+        self.localize = localize
         self.on_request, self.on_reply = on_request, on_reply
         self.counts = {"frames": 0, "planned": 0, "held": 0, "fallback": 0, "safe_stop": 0, "errors": 0}
+        self.counts["localizing"] = 0
         self._last: AgentCommand | None = None
+        self._estimate: EgoEstimate | None = None
 
     def __call__(self, gt: GroundTruth, now: float | None = None) -> AgentCommand:
         """The command answering frame `gt` (`now`: the sim clock, for freshness)."""
         self.counts["frames"] += 1
+        if self.localize is not None:
+            gt, waiting = self._localized(gt)
+            if waiting:
+                # no trustworthy pose: no geometry either. An empty trajectory makes the vehicle's
+                # controller brake to a standstill holding the wheel (a plan drawn from a bad pose would
+                # make it swerve towards the wrong place).
+                self.counts["localizing"] += 1
+                self._last = None
+                empty = Trajectory(t=[], x=[], y=[], yaw=[], v=[], a=[], kappa=[])
+                return AgentCommand(
+                    session=self.core.session or gt.session,
+                    tick=gt.tick,
+                    stamp=gt.stamp,
+                    trajectory=empty,
+                    status="fallback",
+                    source="pipeline",
+                    note=waiting,
+                )
         held = self._hold(gt, now)
         if held is not None:
             return held
         command = self._plan(gt, now)
         self._last = command if command.status == "ok" else None
         return command
+
+    def _localized(self, gt: GroundTruth) -> tuple[GroundTruth, str]:
+        """`gt` with the ego from the newest estimate, and '' ; or (gt, why the ego must wait)."""
+        est = self.localize(gt)
+        if est is not None and (self._estimate is None or est.stamp >= self._estimate.stamp):
+            self._estimate = est
+        est = self._estimate
+        if est is None:
+            return gt, "localization: no estimate yet"
+        ego = EgoTruth(
+            x=est.x,
+            y=est.y,
+            yaw=est.yaw,
+            v=est.v,
+            a=est.a,
+            kappa=est.kappa,
+            length=gt.ego.length,
+            width=gt.ego.width,
+        )
+        gt = msgspec.structs.replace(gt, ego=ego)
+        if not est.converged or est.status == "error":
+            return gt, "localization: not converged"
+        if gt.stamp - est.stamp > self.core.config.max_input_age_s:
+            return gt, f"localization: estimate {gt.stamp - est.stamp:.2f} s old"
+        return gt, ""
 
     def _hold(self, gt: GroundTruth, now: float | None) -> AgentCommand | None:
         """Between replans, the last good plan again for this tick (its own stamp: the ego keeps following it).
@@ -105,7 +179,7 @@ class PipelineAgent:
             session=core.session or gt.session,
             tick=gt.tick,
             stamp=gt.stamp,
-            trajectory=reply.trajectory,
+            trajectory=_steady_curvature(reply.trajectory),
             status=reply.status,
             mode=reply.mode,
             source="planner",

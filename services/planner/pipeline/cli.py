@@ -21,6 +21,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--planner-timeout", type=float, dest="planner_timeout_s", help="seconds to wait for a plan")
     p.add_argument("--speed-cap", type=float, dest="speed_cap", help="scenario speed cap, m/s")
     p.add_argument("--agent", choices=("planner", "baseline"), help="planner (default) or the IDM baseline")
+    p.add_argument(
+        "--ego-source",
+        choices=("auto", "estimate", "ground_truth"),
+        dest="ego_source",
+        help="ego state from the localization estimate or ground truth (default auto: the estimate when it runs)",
+    )
     p.set_defaults(func=_run)
 
 
@@ -28,5 +34,5 @@ def _run(args: argparse.Namespace) -> int:
     from services.planner.pipeline.service import main
 
     return cli_args.run_service(
-        args, SERVICE, PipelineConfig, main, "session", "planner_timeout_s", "speed_cap", "agent"
+        args, SERVICE, PipelineConfig, main, "session", "planner_timeout_s", "speed_cap", "agent", "ego_source"
     )

@@ -42,5 +42,16 @@ class PipelineConfig(CoreConfig):
     agent: Literal["planner", "baseline"] = field(
         default="planner", metadata=about("who plans: the lattice planner service, or the IDM lane-follower baseline")
     )
+    ego_source: Literal["auto", "estimate", "ground_truth"] = field(
+        default="auto",
+        metadata=about(
+            "ego state from the localization service's EgoEstimate, or GroundTruth.ego; auto: the estimate "
+            "whenever a localization service is alive or estimates arrive"
+        ),
+    )
+    estimate_wait_s: float = field(
+        default=0.2,
+        metadata=about("wait this long for the estimate of a frame's stamp, then use the newest", at_least(0.0)),
+    )
     log_level: LogLevel = field(default="info", metadata=about("log level"))
     stats_interval: float = field(default=10.0, metadata=about("seconds between progress log lines", positive))

@@ -3,6 +3,9 @@
 Per session `sid` (keys from schemas.keys):
   in   `session_clock(sid)` (Tick: sim time for freshness, 'finished' ends the run),
        `session_ground_truth(sid)` (GroundTruth: one plan per frame, the newest when behind),
+       `session_ego_estimate(sid)` (EgoEstimate: the ego state whenever the localization service runs,
+       `ego_source`; each frame waits up to `estimate_wait_s` for the estimate of its stamp; the ego is
+       held still while there is none or it has not converged),
        `session_map(sid)` (queried once: MapReply.xodr parsed from text),
        `session_route(sid)` (subscribed, and queried at start-up);
   out  `session_planner_request(sid)` / `session_planner_reply(sid)` (every request and reply, for replays),
@@ -22,6 +25,7 @@ from paas import bus
 from paas.log import setup_logging
 from paas.maps import RoadMap, parse_xodr
 from schemas import keys
+from schemas.navigation import EgoEstimate
 from schemas.session import AgentCommand, GroundTruth, MapReply, MapRequest, PredictionSet, Route, Tick
 from services.planner.client import PlannerClient
 from services.planner.pipeline.agent import PipelineAgent
@@ -75,6 +79,9 @@ class Pipeline:
         self.road_map: RoadMap | None = None
         self.agent: PipelineAgent | None = None
         self._predictions: PredictionSet | None = None
+        self._estimate: EgoEstimate | None = None
+        self._estimate_cond = threading.Condition()
+        self.use_estimate = config.ego_source == "estimate"
 
     # -- callbacks (Zenoh threads: never block) --------------------------------------------
     def _on_tick(self, tick: Tick) -> None:
@@ -96,6 +103,25 @@ class Pipeline:
         if ps is None or ps.stamp > gt.stamp + 1e-9:
             return None
         return {o.id: o.predictions for o in ps.objects}, ps.stamp
+
+    def _on_estimate(self, est: EgoEstimate) -> None:
+        with self._estimate_cond:
+            if self._estimate is None or est.stamp >= self._estimate.stamp:
+                self._estimate = est
+            if self.config.ego_source == "auto" and not self.use_estimate:
+                log.info("localization estimates arrive: driving on the estimated ego state")
+                self.use_estimate = True
+            self._estimate_cond.notify_all()
+
+    def _localize(self, gt: GroundTruth) -> EgoEstimate | None:
+        """The estimate for frame `gt`: waits (bounded) for one stamped at or after it, else the newest."""
+        with self._estimate_cond:
+            self._estimate_cond.wait_for(
+                lambda: self._estimate is not None and self._estimate.stamp >= gt.stamp - 1e-6,
+                timeout=self.config.estimate_wait_s,
+            )
+            est = self._estimate
+        return est if est is None or est.stamp <= gt.stamp + 1e-6 else None
 
     def _on_ground_truth(self, gt: GroundTruth) -> None:
         self._latest.put(gt)
@@ -148,6 +174,7 @@ class Pipeline:
                 log.info("route changed: %d points, %.0f m", len(route.x), route.length)
                 self.core = PipelineCore(self.road_map, route, self.config)
                 self.agent.core = self.core
+        self.agent.localize = self._localize if self.use_estimate else None
         command = self.agent(gt, now=self.clock)
         self.cmd_pub.put(command)
         return command
@@ -199,6 +226,11 @@ class Pipeline:
         )
         log.info("route: %d points, %.0f m, %d lane changes", len(route.x), route.length, len(self.core.model.changes))
         rt.subscribe(keys.session_predictions(sid), PredictionSet, self._on_predictions)
+        if cfg.ego_source != "ground_truth":
+            rt.subscribe(keys.session_ego_estimate(sid), EgoEstimate, self._on_estimate)
+            if cfg.ego_source == "auto" and bus.alive_instances(rt.session, "localization", timeout=1.0):
+                self.use_estimate = True
+        log.info("ego state from %s", "the localization estimate" if self.use_estimate else "ground truth (for now)")
         rt.subscribe(keys.session_ground_truth(sid), GroundTruth, self._on_ground_truth)
         worker = threading.Thread(target=self._work, name="pipeline-worker", daemon=True)
         worker.start()

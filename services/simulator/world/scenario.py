@@ -20,6 +20,10 @@ Layout (units SI, yaw in radians counter-clockwise from +x; ``yaw_deg`` is accep
               crossing_probability: 0.3, speed_cap: 12.0}
     lights:                          # overrides, each picking one light (signal id or nearest to `at`)
       - {at: {x:, y:}, start: red, elapsed: 0, green: 10, yellow: 3, all_red: 0, hold: false}
+    navigation:                      # the ego's GNSS / IMU / speedometer noise (defaults: sensors/navigation.py)
+      gnss: {sigma: 1.0, sigma_alt: 1.5, bias: [0, 0], rate: 10, dropouts: [[20, 25]]}   # a tunnel 20..25 s
+      imu: {accel_sigma: 0.1, gyro_sigma: 0.01, gyro_bias_walk: 2e-4, compass_sigma_deg: 2, rate: 20}
+      speedometer: {sigma: 0.1, scale_error: 0.01, rate: 20}
     actors:
       - {id: lead, type: vehicle, behaviour: hard_brake, route_s: 30, speed: 9,
          trigger: {time: 6}, decel: 7, hold: 3}
@@ -46,6 +50,7 @@ from typing import Any
 
 import yaml
 
+from services.simulator.sensors.navigation import GnssSpec, ImuSpec, NavigationSpec, SpeedometerSpec
 from services.simulator.world.lights import LightOverride
 
 SCENARIO_DIR = Path(__file__).resolve().parents[3] / "scenarios"
@@ -156,6 +161,7 @@ class Scenario:
     lights: tuple[LightOverride, ...] = ()
     vehicles: tuple[VehicleActor, ...] = ()
     pedestrians: tuple[PedestrianActor, ...] = ()
+    navigation: NavigationSpec = field(default_factory=NavigationSpec)
     source: str = "<string>"
     lines: dict[str, int] = field(default_factory=dict, compare=False, repr=False)
 
@@ -452,6 +458,54 @@ def _traffic(r: _Reader | None) -> TrafficSpec:
     return spec
 
 
+def _navigation(r: _Reader | None) -> NavigationSpec:
+    """The `navigation:` section: sensor noise, rates and GNSS dropouts (everything optional)."""
+    d = NavigationSpec()
+    if r is None:
+        return d
+    g, i, sp = d.gnss, d.imu, d.speedometer
+    gr, ir, sr = r.mapping("gnss"), r.mapping("imu"), r.mapping("speedometer")
+    if gr is not None:
+        bias = [gr.ctx.scalar(n, p, "float") for n, p in gr.sequence("bias")] or list(g.bias_m)
+        if len(bias) != 2:
+            raise gr.ctx.error(gr.node_of("bias"), "navigation.gnss.bias", "needs [east, north] in m")
+        windows = []
+        for node, path in gr.sequence("dropouts"):
+            if not isinstance(node, yaml.SequenceNode):
+                raise gr.ctx.error(node, path, f"expected [t0, t1], got {_kind(node)}")
+            w = [gr.ctx.scalar(n, f"{path}[{j}]", "float") for j, n in enumerate(node.value)]
+            if len(w) != 2 or not 0.0 <= w[0] < w[1]:
+                raise gr.ctx.error(node, path, "a dropout is [t0, t1] with 0 <= t0 < t1, s")
+            windows.append((w[0], w[1]))
+        g = GnssSpec(
+            rate_hz=gr.value("rate", "float", g.rate_hz, check=_positive),
+            sigma_m=gr.value("sigma", "float", g.sigma_m, check=_non_negative),
+            sigma_alt_m=gr.value("sigma_alt", "float", g.sigma_alt_m, check=_non_negative),
+            bias_m=(bias[0], bias[1]),
+            dropouts=tuple(windows),
+        )
+        gr.finish()
+    if ir is not None:
+        i = ImuSpec(
+            rate_hz=ir.value("rate", "float", i.rate_hz, check=_positive),
+            accel_sigma=ir.value("accel_sigma", "float", i.accel_sigma, check=_non_negative),
+            gyro_sigma=ir.value("gyro_sigma", "float", i.gyro_sigma, check=_non_negative),
+            gyro_bias_walk=ir.value("gyro_bias_walk", "float", i.gyro_bias_walk, check=_non_negative),
+            gyro_bias_sigma0=ir.value("gyro_bias_sigma0", "float", i.gyro_bias_sigma0, check=_non_negative),
+            compass_sigma_deg=ir.value("compass_sigma_deg", "float", i.compass_sigma_deg, check=_non_negative),
+        )
+        ir.finish()
+    if sr is not None:
+        sp = SpeedometerSpec(
+            rate_hz=sr.value("rate", "float", sp.rate_hz, check=_positive),
+            sigma=sr.value("sigma", "float", sp.sigma, check=_non_negative),
+            scale_error=sr.value("scale_error", "float", sp.scale_error),
+        )
+        sr.finish()
+    r.finish()
+    return NavigationSpec(gnss=g, imu=i, speedometer=sp)
+
+
 def parse_scenario(text: str, source: str = "<string>") -> Scenario:
     """Parse and validate a scenario document (``source`` names it in error messages)."""
     try:
@@ -486,6 +540,7 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
     speed_cap = r.value("speed_cap", "float", 11.0, check=_positive)
     timeout = r.value("timeout", "float", 120.0, check=_positive)
     traffic = _traffic(r.mapping("traffic"))
+    navigation = _navigation(r.mapping("navigation"))
     lights = tuple(_light(_Reader(node, path, ctx)) for node, path in r.sequence("lights"))
     vehicles: list[VehicleActor] = []
     pedestrians: list[PedestrianActor] = []
@@ -526,6 +581,7 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
         lights=lights,
         vehicles=tuple(vehicles),
         pedestrians=tuple(pedestrians),
+        navigation=navigation,
         source=source,
         lines=dict(ctx.lines),
     )

@@ -1,0 +1,108 @@
+"""The localization service: the session's navigation sensors in, the ego state estimate out.
+
+Per session `sid` (keys from schemas.keys):
+  in   `session_gnss(sid)` (GnssFix), `session_imu(sid)` (ImuSample), `session_speedometer(sid)`
+       (SpeedSample); `session_map(sid)` queried once for the OpenDRIVE geoReference;
+  out  `session_ego_estimate(sid)` (EgoEstimate, CongestionControl.BLOCK) after every IMU sample (the
+       IMU rate), with covariance, `converged`, and the accepted / rejected counts by reason; before
+       start-up (no fix and compass yet) an EgoEstimate with status 'error', converged false.
+Messages are handled one at a time, in arrival order, by one worker (the core re-orders by stamp);
+undecodable payloads are counted by the subscriber, invalid / stale / outlier ones by the core.
+Liveliness token `keys.alive("localization", instance)` once the map is loaded.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+
+from paas import bus
+from paas.log import setup_logging
+from paas.maps import parse_xodr
+from paas.maps.geodesy import GeoReference
+from schemas import keys
+from schemas.navigation import GnssFix, ImuSample, SpeedSample
+from schemas.session import MapReply, MapRequest
+from services.localization.config import SERVICE, LocalizationConfig
+from services.localization.core import Localizer
+
+log = logging.getLogger("paas.localization")
+
+
+def _fetch_header(rt: bus.ServiceRuntime, config: LocalizationConfig):
+    deadline = time.monotonic() + config.startup_timeout_s
+    while not rt.stopping and time.monotonic() < deadline:
+        try:
+            (reply,) = bus.query(
+                rt.session, keys.session_map(config.session), MapRequest(), MapReply, timeout=config.map_timeout_s
+            )[:1]
+            if reply.status == "ok" and reply.xodr:
+                return parse_xodr(reply.xodr).header
+        except bus.BusError as exc:
+            log.info("waiting for the map: %s", exc)
+        time.sleep(0.2)
+    return None
+
+
+def localizer_for(header, config: LocalizationConfig) -> Localizer:
+    """The core for a map header: its geoReference, and the map area's centre for plausibility checks."""
+    centre = (0.5 * (header.east + header.west), 0.5 * (header.north + header.south))
+    return Localizer(GeoReference.of(header), config.filter_config(), session=config.session, centre=centre)
+
+
+def main(config: LocalizationConfig) -> int:
+    """Localize for `config.session` until SIGTERM / SIGINT; the exit code."""
+    setup_logging(config.log_level, service=SERVICE, instance=config.instance)
+    runtime = bus.ServiceRuntime(
+        SERVICE, config.instance, connect=config.connect or None, connect_timeout=config.connect_timeout
+    )
+    with runtime as rt:
+        header = _fetch_header(rt, config)
+        if header is None:
+            log.error("no map for session %s within %g s", config.session, config.startup_timeout_s)
+            return 1
+        loc = localizer_for(header, config)
+        out = rt.publisher(keys.session_ego_estimate(config.session), block=True)
+        inbox: queue.SimpleQueue = queue.SimpleQueue()
+
+        def work() -> None:
+            while not rt.stopping:
+                try:
+                    msg = inbox.get(timeout=0.2)
+                except queue.Empty:
+                    continue
+                try:
+                    est = loc.push(msg)
+                    if est is None and isinstance(msg, ImuSample) and loc.kf is None:
+                        est = loc.estimate()  # status 'error': initialising
+                    if est is not None:
+                        out.put(est)
+                except Exception:
+                    log.exception("could not process a %s", type(msg).__name__)
+
+        sid = config.session
+        subs = [
+            rt.subscribe(keys.session_gnss(sid), GnssFix, inbox.put),
+            rt.subscribe(keys.session_imu(sid), ImuSample, inbox.put),
+            rt.subscribe(keys.session_speedometer(sid), SpeedSample, inbox.put),
+        ]
+        worker = threading.Thread(target=work, name="localization-worker", daemon=True)
+        worker.start()
+        log.info("localizing for session %s, alive at %s", sid, rt.declare_alive())
+
+        def report() -> None:
+            undecodable = sum(s.decode_errors for s in subs)
+            log.info(
+                "converged %s, accepted %s, rejected %s, undecodable %d",
+                loc.converged,
+                dict(loc.accepted),
+                dict(loc.rejected),
+                undecodable,
+            )
+
+        rt.wait(tick=report, every=config.stats_interval)
+        worker.join(timeout=2.0)
+        report()
+    return 0

@@ -1,0 +1,204 @@
+"""LiDAR perception on simulator ground truth: ``paas bench perception [--json] [--scenarios ...]``.
+
+Each scenario runs without the bus (:class:`~services.simulator.run.SimRun`), the ego driven by the
+baseline lane-follower agent (the pipeline core + IDM, no planner: cheap and deterministic). At 10 Hz
+(every second tick) the LiDAR (:mod:`services.simulator.sensors.lidar`, with the town's roadside
+statics) sweeps the world; the sweep goes through the wire format (msgpack encode + decode) into the
+perception core (:class:`~services.perception.pipeline.Perception`: classical detector + Kalman
+tracker, ego pose from ground truth). Scored against the world's ground truth by
+:mod:`services.perception.scoring`: ground-truth objects within the detector's range with >= 3 LiDAR
+returns are the positives (fewer: don't care).
+
+Printed: detection AP at BEV IoU 0.5 (vehicles) / 0.3 (pedestrians) per range bin, precision/recall at
+IoU and at centre distance (2 m / 1 m); tracking MOTA, id switches (per 100 sweeps), position, speed
+and velocity RMSE, heading error of moving objects; latency per sweep of each stage (median, p95).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from collections.abc import Sequence
+
+import msgspec
+import numpy as np
+
+from schemas.perception import LidarSweep
+from services.perception.pipeline import Perception
+from services.perception.scoring import RANGE_BINS, DetectionScore, TrackingScore, Truth, rmse
+
+DEFAULT_SCENARIOS = ("junction_pedestrians", "merge_dense_traffic", "pedestrian_behind_parked_car", "red_light_queue")
+CLASSES = ("vehicle", "pedestrian")
+
+
+def truths(gt, scan, max_range: float) -> tuple[list[Truth], list[Truth]]:
+    """Ground-truth objects within `max_range` of the ego: (body frame, map frame), with LiDAR point counts."""
+    counts = np.bincount(scan.label[scan.label >= 0], minlength=len(scan.ids)) if len(scan.ids) else []
+    pts = {scan.ids[j]: int(counts[j]) for j in range(len(scan.ids))}
+    ex, ey, eyaw = gt.ego.x, gt.ego.y, gt.ego.yaw
+    c, s = math.cos(eyaw), math.sin(eyaw)
+    body, world = [], []
+    for a in gt.actors:
+        if a.kind not in ("vehicle", "pedestrian", "cyclist"):
+            continue
+        dx, dy = a.x - ex, a.y - ey
+        bx, by = c * dx + s * dy, -s * dx + c * dy
+        r = math.hypot(bx, by)
+        if r > max_range:
+            continue
+        n = pts.get(a.id, 0)
+        vx, vy = a.v * math.cos(a.yaw), a.v * math.sin(a.yaw)
+        body.append(Truth(a.id, a.kind, bx, by, a.yaw - eyaw, a.length, a.width, n, r))
+        world.append(Truth(a.id, a.kind, a.x, a.y, a.yaw, a.length, a.width, n, r, vx, vy))
+    return body, world
+
+
+def run_scenario(name: str, seed: int | None, seconds: float, det: DetectionScore, trk: TrackingScore, lat: dict):
+    from services.planner.pipeline.agent import PipelineAgent
+    from services.planner.pipeline.baseline import baseline_plan
+    from services.planner.pipeline.core import CoreConfig, PipelineCore
+    from services.simulator.run import SimRun
+    from services.simulator.sensors.lidar import Lidar, LidarConfig
+    from services.simulator.world.buildings import statics_for
+    from services.simulator.world.scenario import SCENARIO_DIR, load_scenario
+
+    sc = load_scenario(f"{SCENARIO_DIR}/{name}.yaml")
+    run = SimRun(sc, seed, session=f"bench-{name.replace('_', '-')}")
+    core = PipelineCore(run.world.roadmap, run.route, CoreConfig(speed_cap=sc.speed_cap))
+    agent = PipelineAgent(core, baseline_plan)
+    lidar = Lidar(LidarConfig(), statics_for(run.world.roadmap), seed=run.seed)
+    perception = Perception()
+    trk.new_sequence()
+    sweeps = 0
+    for _ in range(int(seconds / 0.05)):
+        if run.finished:
+            break
+        run.advance(agent(run.ground_truth()))
+        if run.world.tick % 2:
+            continue
+        gt = run.ground_truth()
+        t0, c0 = time.perf_counter(), time.process_time()
+        scan = lidar.scan_world(run.world)
+        t1 = time.perf_counter()
+        lat["scan_cpu"].append(time.process_time() - c0)
+        wire = msgspec.msgpack.encode(lidar.sweep_message(scan, session=run.session, tick=gt.tick, stamp_end=gt.stamp))
+        sweep = msgspec.msgpack.decode(wire, type=LidarSweep)
+        t2 = time.perf_counter()
+        c2 = time.process_time()
+        dets, tracks = perception.process(sweep, (gt.ego.x, gt.ego.y, gt.ego.yaw))
+        lat["perception_cpu"].append(time.process_time() - c2)
+        tm = perception.timing
+        lat["scan"].append(t1 - t0)
+        lat["wire"].append(t2 - t1)
+        lat["detect"].append(tm.decode + tm.detect)
+        lat["track"].append(tm.track)
+        lat["perception"].append(tm.total)
+        body, world = truths(gt, scan, perception.detector.max_range)
+        det.add(dets.objects, body)
+        trk.add(tracks.objects, world)
+        sweeps += 1
+    return sweeps
+
+
+def _ms(values) -> dict:
+    a = np.asarray(values) * 1e3
+    return {"median_ms": float(np.median(a)), "p95_ms": float(np.percentile(a, 95))} if len(a) else {}
+
+
+def evaluate(scenarios: Sequence[str], seed: int | None, seconds: float) -> dict:
+    det, trk = DetectionScore(), TrackingScore()
+    lat: dict[str, list[float]] = {
+        k: [] for k in ("scan", "scan_cpu", "wire", "detect", "track", "perception", "perception_cpu")
+    }
+    sweeps = {name: run_scenario(name, seed, seconds, det, trk, lat) for name in scenarios}
+    detection = {}
+    for kind in CLASSES:
+        p, r = det.precision_recall(kind)
+        cp, cr = det.centre_precision_recall(kind)
+        bins = {
+            f"{lo:.0f}-{'inf' if math.isinf(hi) else f'{hi:.0f}'}m": {
+                "positives": det.count(kind, lo, hi),
+                "ap": det.ap(kind, lo, hi),
+            }
+            for lo, hi in RANGE_BINS
+        }
+        detection[kind] = {
+            "positives": det.count(kind),
+            "ap": det.ap(kind),
+            "precision": p,
+            "recall": r,
+            "centre_precision": cp,
+            "centre_recall": cr,
+            "bins": bins,
+        }
+    tracking = {
+        "frames": trk.frames,
+        "gt": trk.gt,
+        "mota": trk.mota,
+        "fn": trk.fn,
+        "fp": trk.fp,
+        "id_switches": trk.idsw,
+        "id_switches_per_100_frames": 100.0 * trk.idsw / max(trk.frames, 1),
+        "position_rmse_m": rmse(trk.pos_err),
+        "speed_rmse_vehicle_mps": rmse(trk.speed_err.get("vehicle", [])),
+        "speed_rmse_pedestrian_mps": rmse(trk.speed_err.get("pedestrian", [])),
+        "velocity_rmse_mps": rmse(trk.vel_err),
+        "heading_mae_moving_rad": float(np.mean(trk.yaw_err)) if trk.yaw_err else float("nan"),
+    }
+    return {
+        "scenarios": sweeps,
+        "detector": "classical",
+        "detection": detection,
+        "tracking": tracking,
+        "latency": {k: _ms(v) for k, v in lat.items()},
+    }
+
+
+def format_report(res: dict) -> str:
+    out = [f"sweeps per scenario: {res['scenarios']}", "", "Detection (classical; body frame; positives: >= 3 returns)"]
+    head = f"{'class':<11} {'range':<9} {'pos':>5} {'AP':>6} {'P@IoU':>6} {'R@IoU':>6} {'P@ctr':>6} {'R@ctr':>6}"
+    out += [head, "-" * len(head)]
+    for kind, d in res["detection"].items():
+        out.append(
+            f"{kind:<11} {'all':<9} {d['positives']:>5} {d['ap']:>6.3f} {d['precision']:>6.3f} {d['recall']:>6.3f}"
+            f" {d['centre_precision']:>6.3f} {d['centre_recall']:>6.3f}"
+        )
+        for b, v in d["bins"].items():
+            out.append(f"{'':<11} {b:<9} {v['positives']:>5} {v['ap']:>6.3f}")
+    out.append("(AP / P / R at BEV IoU 0.5 vehicles, 0.3 pedestrians; 'ctr': centre within 2 m / 1 m)")
+    t = res["tracking"]
+    out += [
+        "",
+        "Tracking (confirmed tracks vs positives, map frame)",
+        f"MOTA {t['mota']:.3f}  GT {t['gt']}  FN {t['fn']}  FP {t['fp']}  id switches {t['id_switches']}"
+        f" ({t['id_switches_per_100_frames']:.2f} per 100 sweeps)",
+        f"position RMSE {t['position_rmse_m']:.3f} m  speed RMSE vehicles {t['speed_rmse_vehicle_mps']:.3f} m/s,"
+        f" pedestrians {t['speed_rmse_pedestrian_mps']:.3f} m/s  velocity RMSE {t['velocity_rmse_mps']:.3f} m/s"
+        f"  heading MAE (moving) {t['heading_mae_moving_rad']:.3f} rad",
+        "",
+        "Latency per sweep (this machine)",
+    ]
+    for k, v in res["latency"].items():
+        if v:
+            out.append(f"{k:<14} median {v['median_ms']:6.1f} ms  p95 {v['p95_ms']:6.1f} ms")
+    out.append(
+        "(wall time; perception = decode + detect + track, perception_cpu / scan_cpu: process CPU time;"
+        " scan = the simulator's LiDAR; wire = msgpack encode + decode)"
+    )
+    return "\n".join(out)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="paas bench perception", description=__doc__, formatter_class=argparse.RawTextHelpFormatter
+    )
+    p.add_argument("--json", action="store_true", help="print JSON instead of the tables")
+    p.add_argument("--scenarios", nargs="+", default=list(DEFAULT_SCENARIOS))
+    p.add_argument("--seed", type=int, default=None, help="seed of every scenario (default: its first)")
+    p.add_argument("--seconds", type=float, default=20.0, help="sim seconds per scenario")
+    args = p.parse_args(argv)
+    res = evaluate(args.scenarios, args.seed, args.seconds)
+    print(json.dumps(res, indent=2) if args.json else format_report(res))
+    return 0

@@ -1,0 +1,335 @@
+"""Classical LiDAR object detector: ground removal, BEV clustering, L-shape box fitting, size classes.
+
+The baseline the issue asks for beside a learned detector, pure numpy/scipy and vectorised over points,
+clusters and candidate angles:
+
+1. **Body frame and crop**: points go from the sensor frame to the vehicle body frame with the sweep's
+   extrinsics (z = height above the ground under the box centre); points beyond `max_range` (BEV) or on
+   the ego's own footprint are dropped.
+2. **Ground removal** (after Zermas et al. 2017, "ground plane fitting"): a plane z = a x + b y + c is
+   fitted by least squares to the lowest points (initial seeds: z < `seed_height`) and refitted to the
+   points within `ground_band` of it, `ground_iterations` times; points more than `ground_height` above
+   the final plane are obstacles.
+3. **Clustering**: the obstacle points below `max_obstacle_z` are binned into a BEV occupancy grid of
+   `cell` metres, dilated by `link` cells beyond `link_range` (there, gaps up to 2 link + 1 cells join:
+   sparse far rings and dropped returns do not split an object) and its 8-connected components (`scipy.ndimage.label`) are the clusters.
+4. **Rejection**: clusters with fewer than `min_points` points, a BEV extent above `max_extent` (walls,
+   building facades) or lying under any point higher than `max_height` (buildings, poles) are dropped.
+5. **L-shape fitting** (Zhang et al. 2017, "Efficient L-shape fitting for vehicle detection using laser
+   scanners", closeness criterion): for every candidate heading theta in [0, 90) deg at `angle_step`,
+   each point's distance to the nearer of the two rectangle edges along e1 and e2 is d, and the score is
+   sum(1 / max(d, d0)); the best theta gives the rectangle (all clusters and angles in one array pass).
+6. **Classes by size and height**: pedestrian (small footprint, 1-2.2 m tall), cyclist (1.2-2.2 m long,
+   0.3-1 m wide, 1.55-2.2 m tall; a thinner or lower one is taken for a vehicle's end), vehicle (otherwise, up to `max_extent`); the rest is dropped. Far away only one or two rings
+   reach an object, so the height test uses the highest the object can be without the next channel up
+   having hit it (top return + range x vertical resolution). A vehicle seen from one or two
+   sides is shorter than it is: when both its visible edges are short, the one nearer the prior width is
+   taken for its back or front; then its box is grown to the prior size (4.5 x 1.8 m; pedestrians 0.5 x 0.5 m)
+   away from the sensor (the hidden sides are the far ones). A cluster that "floats" (the next channel
+   below its lowest return passes above `max_floor` there and saw nothing) is a car's roof line seen
+   apart from its back when it has a vehicle's size, and is dropped; a floating pedestrian is a body
+   behind a car, and is kept.
+   Confidence grows with the number of points: 1 - exp(-n / n0) per class.
+   Two people walking side by side (joined by the grid) are split at the widest empty stretch along
+   their principal axis first (:func:`split_walkers`); a pedestrian's centre is put half a body behind
+   the centroid of its (near-side) points.
+7. **Duplicates** (a car's roof line seen behind its back, a side split by an occluder): greedy
+   non-maximum suppression per class by point count (BEV IoU > 0.05 or centre inside a kept box), and
+   small non-vehicle fragments inside a vehicle's box are dropped.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from schemas.perception import DetectedObject, Extrinsics
+from services.perception.boxes import inside, suppress
+
+PRIOR = {"vehicle": (4.5, 1.8), "pedestrian": (0.5, 0.5), "cyclist": (1.8, 0.6)}
+"""Expected (length, width) per class, m (the simulator's actors; CARLA's are similar)."""
+N0 = {"vehicle": 12.0, "pedestrian": 4.0, "cyclist": 6.0}
+"""Points at which the confidence reaches 1 - 1/e, per class."""
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    max_range: float = 70.0  # m, BEV distance from the body origin
+    ego_length: float = 4.5  # m, the ego's footprint (points on it are dropped)
+    ego_width: float = 1.8  # m
+    seed_height: float = 0.4  # m above the mount's ground: initial ground seeds
+    ground_band: float = 0.15  # m: points this close to the plane refit it
+    ground_iterations: int = 2
+    ground_height: float = 0.15  # m above the plane: obstacle points
+    max_obstacle_z: float = 3.0  # m above the plane: points clustered
+    cell: float = 0.2  # m, BEV grid
+    link: int = 1  # cells of dilation before labelling: gaps up to (2 link + 1) cells join
+    link_range: float = 0.0  # m: dilation only beyond this range (0: everywhere; near, the dense returns need none)
+    min_points: int = 3
+    max_extent: float = 9.0  # m, longest BEV side of a kept cluster
+    max_height: float = 3.2  # m, tallest point of a kept cluster
+    max_floor: float = 0.9  # m: a cluster the next channel down would have hit above this "floats"
+    angle_step_deg: float = 2.0
+    closeness_d0: float = 0.02  # m
+
+    def validate(self) -> None:
+        if self.max_range <= 0 or self.cell <= 0 or self.angle_step_deg <= 0 or self.min_points < 1:
+            raise ValueError("detector: max_range, cell, angle_step_deg > 0 and min_points >= 1")
+        if not 0 < self.ground_height < self.max_obstacle_z:
+            raise ValueError("detector: need 0 < ground_height < max_obstacle_z")
+
+
+@dataclass
+class Clusters:
+    """The intermediate result (for tests and tuning): obstacle points and their cluster ids."""
+
+    xyz: np.ndarray  # (M, 3) obstacle points, body frame, z above the ground plane
+    cluster: np.ndarray  # (M,) cluster id (0..K-1) of each obstacle point, -1 when rejected
+    ground_plane: tuple[float, float, float]  # a, b, c of z = a x + b y + c (body frame)
+    ground_points: int
+
+
+def to_body(points: np.ndarray, mount: Extrinsics) -> np.ndarray:
+    """(N, >=3) sensor-frame points -> (N, 3) body-frame points (mount yaw and offset; no roll/pitch)."""
+    c, s = math.cos(mount.yaw), math.sin(mount.yaw)
+    x, y, z = (points[:, i].astype(np.float64) for i in range(3))
+    return np.column_stack((mount.x + c * x - s * y, mount.y + s * x + c * y, mount.z + z))
+
+
+def fit_ground(xyz: np.ndarray, cfg: DetectorConfig) -> tuple[np.ndarray, tuple[float, float, float]]:
+    """Boolean ground mask and the plane (a, b, c), z = a x + b y + c (see the module doc)."""
+    plane = (0.0, 0.0, 0.0)
+    seeds = xyz[:, 2] < cfg.seed_height
+    for _ in range(cfg.ground_iterations):
+        if seeds.sum() < 3:
+            break
+        p = xyz[seeds]
+        A = np.column_stack((p[:, 0], p[:, 1], np.ones(len(p))))
+        sol, *_ = np.linalg.lstsq(A, p[:, 2], rcond=None)
+        plane = (float(sol[0]), float(sol[1]), float(sol[2]))
+        seeds = np.abs(xyz[:, 2] - (plane[0] * xyz[:, 0] + plane[1] * xyz[:, 1] + plane[2])) < cfg.ground_band
+    height = xyz[:, 2] - (plane[0] * xyz[:, 0] + plane[1] * xyz[:, 1] + plane[2])
+    return height <= cfg.ground_height, plane
+
+
+def cluster(
+    points: np.ndarray, mount: Extrinsics, cfg: DetectorConfig | None = None, vertical_resolution: float = 0.0225
+) -> Clusters:
+    """Steps 1-4 of the module doc on one sweep's (N, 4) sensor-frame points."""
+    cfg = cfg or DetectorConfig()
+    xyz = to_body(points, mount)
+    keep = (np.hypot(xyz[:, 0], xyz[:, 1]) <= cfg.max_range) & ~(
+        (np.abs(xyz[:, 0]) <= 0.5 * cfg.ego_length + 0.3) & (np.abs(xyz[:, 1]) <= 0.5 * cfg.ego_width + 0.3)
+    )
+    xyz = xyz[keep]
+    ground, plane = fit_ground(xyz, cfg)
+    obs = xyz[~ground]
+    obs[:, 2] -= plane[0] * obs[:, 0] + plane[1] * obs[:, 1] + plane[2]
+    n = math.ceil(2 * cfg.max_range / cfg.cell) + 1
+
+    def cells(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        ix = np.clip(((p[:, 0] + cfg.max_range) / cfg.cell).astype(np.int64), 0, n - 1)
+        iy = np.clip(((p[:, 1] + cfg.max_range) / cfg.cell).astype(np.int64), 0, n - 1)
+        return ix, iy
+
+    tall = obs[obs[:, 2] > cfg.max_height]
+    obs = obs[obs[:, 2] <= cfg.max_obstacle_z]
+    if len(obs) == 0:
+        return Clusters(obs, np.zeros(0, dtype=np.int64), plane, int(ground.sum()))
+    ix, iy = cells(obs)
+    grid = np.zeros((n, n), dtype=bool)
+    grid[ix, iy] = True
+    # Far cells dilated by `link` first: a dropped return or a sparse far ring must not split an object,
+    # while close by (dense returns) neighbouring pedestrians stay apart.
+    eight = np.ones((3, 3), dtype=bool)
+    joined = grid
+    if cfg.link > 0:
+        joined = ndimage.binary_dilation(grid, structure=eight, iterations=cfg.link)
+        if cfg.link_range > 0:
+            centres = (np.arange(n) + 0.5) * cfg.cell - cfg.max_range
+            joined = grid | (joined & (np.hypot(centres[:, None], centres[None, :]) >= cfg.link_range))
+    labels, k = ndimage.label(joined, structure=eight)
+    cid = labels[ix, iy].astype(np.int64) - 1
+    # Clusters under something taller than max_height (buildings, poles) are not objects.
+    tx, ty = cells(tall)
+    tall_label = labels[tx, ty]
+    is_tall = np.zeros(k, dtype=bool)
+    is_tall[tall_label[tall_label > 0] - 1] = True
+    count = np.bincount(cid, minlength=k)
+    big = np.full(k, -np.inf)
+    small = np.full(k, np.inf)
+    xmax, xmin, ymax, ymin = big.copy(), small.copy(), big.copy(), small.copy()
+    np.maximum.at(xmax, cid, obs[:, 0])
+    np.minimum.at(xmin, cid, obs[:, 0])
+    np.maximum.at(ymax, cid, obs[:, 1])
+    np.minimum.at(ymin, cid, obs[:, 1])
+    # Axis-aligned extent bounds the rotated one from above by sqrt(2): a cheap, safe pre-filter.
+    extent = np.hypot(xmax - xmin, ymax - ymin)
+    ok = (count >= cfg.min_points) & (extent <= cfg.max_extent * math.sqrt(2)) & ~is_tall
+    remap = np.full(k, -1, dtype=np.int64)
+    remap[ok] = np.arange(int(ok.sum()))
+    return Clusters(obs, remap[cid], plane, int(ground.sum()))
+
+
+def lshape(x: np.ndarray, y: np.ndarray, cid: np.ndarray, k: int, cfg: DetectorConfig):
+    """Best rectangle per cluster (closeness criterion): centre x, y, heading, extents along e1, e2."""
+    theta = np.deg2rad(np.arange(0.0, 90.0, cfg.angle_step_deg))
+    order = np.argsort(cid, kind="stable")
+    x, y, cid = x[order], y[order], cid[order]
+    starts = np.searchsorted(cid, np.arange(k))
+    c, s = np.cos(theta), np.sin(theta)
+    c1 = x[:, None] * c + y[:, None] * s
+    c2 = -x[:, None] * s + y[:, None] * c
+    c1min, c1max = np.minimum.reduceat(c1, starts), np.maximum.reduceat(c1, starts)
+    c2min, c2max = np.minimum.reduceat(c2, starts), np.maximum.reduceat(c2, starts)
+    d1 = np.minimum(c1max[cid] - c1, c1 - c1min[cid])
+    d2 = np.minimum(c2max[cid] - c2, c2 - c2min[cid])
+    score = np.add.reduceat(1.0 / np.maximum(np.minimum(d1, d2), cfg.closeness_d0), starts)
+    best = np.argmax(score, axis=1)
+    r = np.arange(k)
+    a0, a1 = c1min[r, best], c1max[r, best]
+    b0, b1 = c2min[r, best], c2max[r, best]
+    th = theta[best]
+    m1, m2 = 0.5 * (a0 + a1), 0.5 * (b0 + b1)
+    cx = m1 * np.cos(th) - m2 * np.sin(th)
+    cy = m1 * np.sin(th) + m2 * np.cos(th)
+    return cx, cy, th, a1 - a0, b1 - b0
+
+
+def split_walkers(xyz: np.ndarray, cid: np.ndarray, k: int, gap: float = 0.15) -> tuple[np.ndarray, int]:
+    """Split clusters that are two people side by side: 0.9-2.6 m long, <= 1 m wide, >= 1.2 m tall, with an
+    empty stretch of at least `gap` m along their principal axis leaving >= 0.2 m either side.
+
+    The BEV grid joins objects closer than its link distance, and pedestrians walk in pairs; a pair would
+    otherwise become one 'cyclist'. Loops only over the (few) candidate clusters.
+    """
+    count = np.bincount(cid, minlength=k)
+    zmax = np.full(k, -np.inf)
+    np.maximum.at(zmax, cid, xyz[:, 2])
+    cid = cid.copy()
+    for c in np.flatnonzero((count >= 6) & (zmax >= 1.2)):
+        idx = np.flatnonzero(cid == c)
+        p = xyz[idx, :2] - xyz[idx, :2].mean(axis=0)
+        _, vec = np.linalg.eigh(p.T @ p)
+        u, v = p @ vec[:, 1], p @ vec[:, 0]
+        span = u.max() - u.min()
+        if not (0.9 <= span <= 2.6 and v.max() - v.min() <= 1.0):
+            continue
+        us = np.sort(u)
+        gaps = np.diff(us)
+        j = int(np.argmax(gaps))
+        if gaps[j] < gap or us[j] - us[0] < 0.2 or us[-1] - us[j + 1] < 0.2:
+            continue
+        cut = 0.5 * (us[j] + us[j + 1])
+        cid[idx[u > cut]] = k
+        k += 1
+    return cid, k
+
+
+def classify(length: np.ndarray, width: np.ndarray, height: np.ndarray, top: np.ndarray | None = None) -> np.ndarray:
+    """Class per box from its size (length >= width), m: 'vehicle', 'pedestrian', 'cyclist' or ''.
+
+    `height` is the highest return; `top` (default: `height`) the highest the object can be without
+    the next channel up having hit it: far away the rings are sparse, and a car 50 m out may show a
+    single ring at 0.5 m.
+    """
+    top = height if top is None else np.maximum(top, height)
+    out = np.full(len(length), "", dtype=object)
+    ped = (length <= 1.2) & (width <= 1.0) & (top >= 0.9) & (height <= 2.2)
+    # A thin face 1.2-2.2 m long is a vehicle's front or back far more often than a bicycle's side.
+    # A rider's head is above a car's roof: a car's back with a bit of its side is not a cyclist.
+    cyc = ~ped & (length <= 2.2) & (width >= 0.3) & (width <= 1.0) & (height >= 1.55) & (height <= 2.2)
+    veh = ~ped & ~cyc & (top >= 0.8) & (height <= 3.2) & ((length >= 1.2) | (width >= 1.0))
+    out[ped], out[cyc], out[veh] = "pedestrian", "cyclist", "vehicle"
+    return out
+
+
+def detect(
+    points: np.ndarray, mount: Extrinsics, cfg: DetectorConfig | None = None, vertical_resolution: float = 0.0225
+) -> list[DetectedObject]:
+    """Oriented boxes (body frame) of the objects in one sweep's (N, 4) sensor-frame points.
+
+    `vertical_resolution` is the angle between neighbouring channels, rad (default: 40 deg over 32 channels).
+    """
+    cfg = cfg or DetectorConfig()
+    cl = cluster(points, mount, cfg, vertical_resolution)
+    m = cl.cluster >= 0
+    if not m.any():
+        return []
+    xyz, cid = cl.xyz[m], cl.cluster[m]
+    cid, k = split_walkers(xyz, cid, int(cid.max()) + 1)
+    cx, cy, th, e1, e2 = lshape(xyz[:, 0], xyz[:, 1], cid, k, cfg)
+    count = np.bincount(cid, minlength=k)
+    zmax = np.full(k, -np.inf)
+    np.maximum.at(zmax, cid, xyz[:, 2])
+    rmin = np.full(k, np.inf)
+    np.minimum.at(rmin, cid, np.hypot(xyz[:, 0], xyz[:, 1]))
+    top = zmax + rmin * math.tan(vertical_resolution)  # where the next channel up passes
+    zmin = np.full(k, np.inf)
+    np.minimum.at(zmin, cid, xyz[:, 2])
+    floating = zmin - rmin * math.tan(vertical_resolution) > cfg.max_floor  # the next channel down saw nothing
+    mx = np.bincount(cid, weights=xyz[:, 0], minlength=k) / np.maximum(count, 1)
+    my = np.bincount(cid, weights=xyz[:, 1], minlength=k) / np.maximum(count, 1)
+    swap = e2 > e1
+    length, width = np.where(swap, e2, e1), np.where(swap, e1, e2)
+    yaw = np.where(swap, th + 0.5 * math.pi, th)
+    kind = classify(length, width, zmax, top)
+    keep = (kind != "") & (length <= cfg.max_extent)
+    out = []
+    for i in np.flatnonzero(keep):
+        kd = str(kind[i])
+        L, W, x, y, h = float(length[i]), float(width[i]), float(cx[i]), float(cy[i]), float(zmax[i])
+        yw0 = float(yaw[i])
+        if kd == "vehicle" and floating[i]:
+            continue  # a roof line seen apart from its car's back (or an overhang): not an object of its own
+        if kd == "vehicle":
+            # Both visible edges short (a back and a bit of a side, or one face): the edge nearer the
+            # prior width is the back or front, and the heading runs across it.
+            if L <= 2.2 and abs(L - PRIOR["vehicle"][1]) < abs(W - PRIOR["vehicle"][1]):
+                L, W, yw0 = W, L, yw0 + 0.5 * math.pi
+            x, y, L, W = _grow(x, y, yw0, L, W, *PRIOR["vehicle"])
+            h = max(h, min(1.5, float(top[i])))
+        elif kd == "pedestrian":
+            # Only the near side is seen: the centre lies half a body behind the points' centroid.
+            r = max(math.hypot(mx[i], my[i]), 1e-6)
+            depth = 0.5 * PRIOR["pedestrian"][1] - 0.05
+            x, y = mx[i] + depth * mx[i] / r, my[i] + depth * my[i] / r
+            L, W = max(L, PRIOR["pedestrian"][0]), max(W, PRIOR["pedestrian"][1])
+        conf = 1.0 - math.exp(-float(count[i]) / N0[kd])
+        yw = (yw0 + 0.5 * math.pi) % math.pi - 0.5 * math.pi
+        out.append(
+            DetectedObject(
+                kind=kd, confidence=conf, x=x, y=y, z=0.5 * h, yaw=yw, length=L, width=W, height=h, points=int(count[i])
+            )
+        )
+    return _suppress(out)
+
+
+def _suppress(dets: list[DetectedObject]) -> list[DetectedObject]:
+    """Drop duplicate fragments (a roof line behind a car's back, a split side): NMS per class by points,
+    and small non-vehicle fragments (<= 5 points) whose centre lies in a vehicle's box."""
+    out: list[DetectedObject] = []
+    for kind in ("vehicle", "pedestrian", "cyclist"):
+        same = [d for d in dets if d.kind == kind]
+        boxes = [(d.x, d.y, d.yaw, d.length, d.width) for d in same]
+        out += [same[i] for i in suppress(boxes, [float(d.points) for d in same])]
+    cars = [(d.x, d.y, d.yaw, d.length, d.width) for d in out if d.kind == "vehicle"]
+    return [d for d in out if d.kind == "vehicle" or d.points > 5 or not any(inside(d.x, d.y, b) for b in cars)]
+
+
+def _grow(
+    x: float, y: float, yaw: float, L: float, W: float, L0: float, W0: float
+) -> tuple[float, float, float, float]:
+    """Grow a partly seen box to at least (L0, W0), moving its centre away from the sensor (origin)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    along, across = x * c + y * s, -x * s + y * c  # centre in the box axes, seen from the origin
+    if L < L0:
+        along += math.copysign(0.5 * (L0 - L), along)
+        L = L0
+    if W < W0:
+        across += math.copysign(0.5 * (W0 - W), across)
+        W = W0
+    return along * c - across * s, along * s + across * c, L, W

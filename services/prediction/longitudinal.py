@@ -1,0 +1,155 @@
+"""Interaction-aware speed profiles along predicted paths: the Intelligent Driver Model per hypothesis.
+
+The paths of :mod:`~services.prediction.paths` say *where* a vehicle may go; this module says *how
+fast*.  Extrapolating the current acceleration (``v0 + a t``) is what makes most junction predictions
+miss: drivers brake for the vehicle ahead, for a red light and before a turn, and settle at a cruise
+speed instead of accelerating for ever.  Each hypothesis is rolled along its path with IDM
+(Treiber, Hennecke & Helbing 2000):
+
+    a = a_max [1 - (v / v0)^4 - (s* / g)^2],    s* = s0 + max(0, v T + v dv / (2 sqrt(a_max b)))
+
+taking the most restrictive of two leaders (the smaller interaction term):
+
+* the nearest other road user on the same path (another vehicle or the ego whose matched node is
+  on the path ahead), moving on at its current speed;
+* a standing leader at a stop line of the path whose light is red (if the vehicle can still stop
+  braking at most ``hard_decel``) or yellow (if it can stop comfortably, at ``b``).
+
+The desired speed ``v0(s)`` is the cruise speed lowered ahead of curves: ``min_j sqrt(vt_j^2 + 2 b
+(S_j - s))`` over the path nodes ``j`` ahead, ``vt_j = min(cruise, sqrt(a_lat / kappa_j))`` with
+``kappa_j`` the node's lane curvature.  Cruise speed: a vehicle that is cruising (|a| small, no leader
+or stop line within ``free_distance``) keeps its current speed, within [0.6, 1.1] x the lane limit;
+otherwise the limit x ``speed_factor``.  The driver parameters are unknown to an observer: they take
+the middle of plausible ranges (the defaults below).
+
+Everything is vectorised over hypotheses; the only loop is over the ``n`` time steps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+INF = np.inf
+
+
+@dataclass(frozen=True)
+class IdmParams:
+    """Typical-driver IDM parameters (SI units)."""
+
+    a_max: float = 2.0
+    """maximum acceleration, m/s^2"""
+    b: float = 3.0
+    """comfortable deceleration, m/s^2"""
+    T: float = 1.4
+    """desired time gap, s"""
+    s0: float = 2.25
+    """minimum gap to a vehicle, m"""
+    s0_stop: float = 1.5
+    """minimum gap of the front bumper to a stop line, m"""
+    hard_decel: float = 6.0
+    """a red light is obeyed when stopping needs at most this deceleration, m/s^2"""
+    a_lat: float = 3.0
+    """lateral acceleration drivers keep to in curves, m/s^2"""
+    speed_factor: float = 0.875
+    """desired speed / lane limit when the cruise speed cannot be observed"""
+    cruise_accel: float = 0.3
+    """|a| below this counts as cruising, m/s^2"""
+    free_distance: float = 40.0
+    """no leader or stop line within this counts as a free road, m"""
+    residual_tau: float = 1.0
+    """decay time of the observed-minus-model acceleration, s"""
+    emergency_decel: float = 9.0
+    """the model never brakes harder than this, m/s^2"""
+
+
+def curve_speeds(kappa: np.ndarray, a_lat: float) -> np.ndarray:
+    """Speed holding lateral acceleration ``a_lat`` at curvature ``kappa`` (inf on straights), m/s."""
+    k = np.abs(kappa)
+    return np.where(k > 1e-4, np.sqrt(a_lat / np.maximum(k, 1e-9)), INF)
+
+
+def cruise_speeds(v: np.ndarray, a: np.ndarray, limit: np.ndarray, free: np.ndarray, p: IdmParams) -> np.ndarray:
+    """Desired speed per hypothesis: the observed speed when cruising, else at least a share of the limit."""
+    cruising = (np.abs(a) < p.cruise_accel) & (v > 1.0)
+    guess = np.maximum(v, p.speed_factor * limit)
+    return np.clip(np.where(cruising, v, guess), 0.6 * limit, 1.1 * limit)
+
+
+def idm_profiles(
+    S: np.ndarray,
+    vt: np.ndarray,
+    v0: np.ndarray,
+    lead_gap: np.ndarray,
+    lead_v: np.ndarray,
+    stop_gap: np.ndarray,
+    n: int,
+    dt: float,
+    p: IdmParams = IdmParams(),
+    a0: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(H, n + 1) speeds and distances travelled along the paths.
+
+    ``S`` (H, M): arc length of each path node from the vehicle, m (increasing; pad with +inf);
+    ``vt`` (H, M): target speed at each node (cruise and curve speed), m/s;
+    ``v0`` (H,): current speed; ``lead_gap`` (H,): bumper-to-bumper gap to the leader now (inf: none);
+    ``lead_v`` (H,): its speed; ``stop_gap`` (H,): front bumper to the stop line (inf: none), m;
+    ``a0`` (H,): the observed acceleration: the model's first-step error ``a0 - a_idm(0)`` is kept as
+    a residual decaying with time constant ``p.residual_tau`` (what the model cannot see, e.g. a
+    driver yielding, still shows in the first second).
+    """
+    h = len(v0)
+    v = np.maximum(np.asarray(v0, float), 0.0).copy()
+    s = np.zeros(h)
+    out_v, out_s = np.empty((h, n + 1)), np.empty((h, n + 1))
+    out_v[:, 0], out_s[:, 0] = v, s
+    sq = 2.0 * np.sqrt(p.a_max * p.b)
+    finite = np.isfinite(S)
+    vt2 = np.where(finite, vt * vt, INF)
+    residual = None
+    for k in range(n):
+        t = k * dt
+        ahead = np.maximum(S - s[:, None], 0.0)
+        desired = np.sqrt(np.min(np.where(finite, vt2 + 2.0 * p.b * ahead, INF), axis=1))
+        desired = np.maximum(np.where(np.isfinite(desired), desired, v), 0.5)
+        free = p.a_max * (1.0 - (v / desired) ** 4)
+        free = np.maximum(free, -p.b)
+        g_lead = lead_gap + lead_v * t - s
+        g_stop = stop_gap - s
+        inter = np.zeros(h)
+        for gap, vl, s0 in ((g_lead, lead_v, p.s0), (g_stop, 0.0, p.s0_stop)):
+            star = s0 + np.maximum(0.0, v * p.T + v * (v - vl) / sq)
+            term = np.where(np.isfinite(gap), -p.a_max * (star / np.maximum(gap, 0.1)) ** 2, 0.0)
+            inter = np.minimum(inter, term)
+        acc = free + inter
+        if a0 is not None:
+            if residual is None:
+                residual = np.asarray(a0, float) - acc
+            acc = acc + residual * np.exp(-t / p.residual_tau)
+        acc = np.maximum(acc, -p.emergency_decel)
+        v_next = np.maximum(v + acc * dt, 0.0)
+        s = s + 0.5 * (v + v_next) * dt
+        v = v_next
+        out_v[:, k + 1], out_s[:, k + 1] = v, s
+    return out_v, out_s
+
+
+def lane_curvatures(heading: np.ndarray, s: np.ndarray, lane: np.ndarray, n_lanes: int, window: int = 5) -> np.ndarray:
+    """Per lane, the largest |curvature| of its nodes (heading change per metre, smoothed over ``window`` nodes)."""
+    kappa = np.zeros(n_lanes)
+    same = lane[1:] == lane[:-1]
+    dh = np.abs(np.angle(np.exp(1j * (heading[1:] - heading[:-1])))) / np.maximum(np.abs(s[1:] - s[:-1]), 1e-6)
+    k = np.where(same, dh, 0.0)
+    if len(k) >= window:
+        k = np.convolve(k, np.ones(window) / window, mode="same")
+    np.maximum.at(kappa, lane[:-1][same], k[same])
+    return kappa
+
+
+def first_hit(hit: np.ndarray) -> np.ndarray:
+    """Per row of a boolean (H, M) array, the first column ``j >= 1`` that is True; -1 where none."""
+    hit = hit.copy()
+    hit[:, 0] = False
+    j = np.argmax(hit, axis=1)
+    return np.where(hit[np.arange(len(hit)), j], j, -1)

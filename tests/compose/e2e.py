@@ -1,0 +1,267 @@
+"""compose.yaml end to end with real Docker: build the image, `docker-compose up` one scenario, check, tear down.
+
+    python -m tests.compose.e2e [--scenario red_light_queue] [--keep]
+    PAAS_COMPOSE_E2E=1 pytest -q tests/compose          # the same, as a test
+
+Works without a container registry: the base image is made with `debootstrap` (Debian bookworm,
+Python 3.11) and `docker import` unless `--base IMAGE` names one already there; the Python
+dependencies are downloaded on the host (`pip download`, the host's package index / wheel cache) into
+the build context's `wheels/`, so the build itself needs no network. The context is a fresh copy of
+the repository's tracked and untracked-but-not-ignored files. When no Docker daemon answers and this
+runs as root, it starts one: `dockerd --storage-driver=vfs --iptables=false --bridge=none`.
+
+Checks: the simulator exited 0 with its route completed and no late tick; the recording (written by
+the recorder container into the mounted PAAS_OUT) holds the expected channels; the planner answered
+every tick (one agent command per ground-truth frame, each planned by the planner, no pipeline safe
+stop). Prints the time of each phase.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+COMPOSE = REPO / "compose.yaml"
+BASE_TAG = "paas-base:bookworm"
+IMAGE = "paas:latest"
+PROJECT = "paas-e2e"
+MIRROR = "http://deb.debian.org/debian"
+EXPECTED_CHANNELS = {
+    "clock",
+    "ground_truth",
+    "route",
+    "map",
+    "metrics",
+    "agent/trajectory",
+    "planner/request",
+    "planner/reply",
+    "predictions",
+}
+
+
+def _run(cmd: list[str], *, timeout: float = 600, check: bool = True, **kw) -> subprocess.CompletedProcess:
+    print("$ " + " ".join(cmd), flush=True)
+    result = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, **kw)
+    if check and result.returncode != 0:
+        raise RuntimeError(
+            f"{' '.join(cmd)} failed ({result.returncode}):\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}"
+        )
+    return result
+
+
+def _daemon_up() -> bool:
+    if shutil.which("docker") is None:
+        return False
+    return subprocess.run(["docker", "info"], capture_output=True, timeout=30).returncode == 0
+
+
+def docker_unavailable(*, start: bool = True) -> str | None:
+    """None when a Docker daemon answers (started here when needed and possible), else why not."""
+    missing = [b for b in ("docker", "docker-compose") if shutil.which(b) is None]
+    if missing:
+        return f"{', '.join(missing)} not installed (apt-get install docker.io docker-compose debootstrap)"
+    if _daemon_up():
+        return None
+    if not start:
+        return "no Docker daemon answers (docker info failed)"
+    if shutil.which("dockerd") is None:
+        return "no Docker daemon answers and dockerd is not installed"
+    if os.geteuid() != 0:
+        return "no Docker daemon answers and starting dockerd needs root"
+    log = open(Path(tempfile.gettempdir()) / "paas-e2e-dockerd.log", "ab")  # noqa: SIM115 - the daemon keeps it
+    proc = subprocess.Popen(
+        ["dockerd", "--storage-driver=vfs", "--iptables=false", "--bridge=none"],
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
+    for _ in range(60):
+        if _daemon_up():
+            print(f"started dockerd (pid {proc.pid}; log {log.name})", flush=True)
+            return None
+        if proc.poll() is not None:
+            break
+        time.sleep(0.5)
+    tail = Path(log.name).read_text(errors="replace")[-1500:]
+    with contextlib.suppress(ProcessLookupError):
+        proc.kill()
+    return f"dockerd could not start here (exit {proc.poll()}):\n{tail}"
+
+
+def _image_exists(tag: str) -> bool:
+    return subprocess.run(["docker", "image", "inspect", tag], capture_output=True).returncode == 0
+
+
+def ensure_base_image(tag: str = BASE_TAG) -> float:
+    """A bookworm image with python3 + venv, made by debootstrap + docker import (s spent; 0 if it exists)."""
+    if _image_exists(tag):
+        return 0.0
+    if shutil.which("debootstrap") is None:
+        raise RuntimeError("no base image and no debootstrap (apt-get install debootstrap)")
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="paas-rootfs-") as root:
+        _run(
+            [
+                "debootstrap",
+                "--variant=minbase",
+                "--include=python3,python3-venv,passwd,ca-certificates",
+                "bookworm",
+                root,
+                MIRROR,
+            ],
+            timeout=1200,
+        )
+        tar = subprocess.Popen(["tar", "-C", root, "-c", "."], stdout=subprocess.PIPE)
+        imp = subprocess.run(["docker", "import", "-", tag], stdin=tar.stdout, capture_output=True, text=True)
+        tar.wait()
+        if imp.returncode != 0:
+            raise RuntimeError(f"docker import failed: {imp.stderr}")
+    return time.perf_counter() - t0
+
+
+def build_context(dest: Path) -> None:
+    """Tracked + untracked-not-ignored files of the repository, and every wheel the install needs."""
+    files = _run(["git", "ls-files", "-co", "--exclude-standard", "-z"], cwd=REPO).stdout.split("\0")
+    for rel in filter(None, files):
+        src = REPO / rel
+        if src.is_file():
+            (dest / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, dest / rel)
+    wheels = dest / "wheels"
+    pip = [sys.executable, "-m", "pip", "download", "--quiet", "-d", str(wheels)]
+    _run([*pip, str(dest), "setuptools>=77", "wheel"], timeout=1200)
+    for leftover in wheels.glob("paas-*"):
+        leftover.unlink()
+
+
+def build(base: str) -> float:
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="paas-ctx-") as ctx:
+        build_context(Path(ctx))
+        _run(
+            ["docker", "build", "--network", "host", "--build-arg", f"BASE_IMAGE={base}", "-t", IMAGE, ctx],
+            timeout=1800,
+        )
+    return time.perf_counter() - t0
+
+
+def _compose(*args: str, env: dict[str, str], timeout: float = 600, check: bool = True):
+    return _run(["docker-compose", "-f", str(COMPOSE), "-p", PROJECT, *args], env=env, timeout=timeout, check=check)
+
+
+def up_one_scenario(out: Path, scenario: str, *, timeout: float = 600) -> dict:
+    """`docker-compose up -d`, wait for the simulator container, stop (the recorder finalises), collect, down."""
+    from paas.runner.cli import _speed_cap
+
+    session = f"e2e-{uuid.uuid4().hex[:6]}"
+    # lockstep: the simulator waits for each answer, so a longer planner timeout changes no result, it only
+    # keeps a loaded CI machine (containers on 2 shared cores) from turning slow replies into safe stops
+    env = dict(os.environ, PAAS_OUT=str(out), PAAS_SESSION=session, PAAS_SCENARIO=scenario, PAAS_PLANNER_TIMEOUT="1.0")
+    cap = _speed_cap(REPO, scenario)
+    if cap is not None:
+        env["PAAS_SPEED_CAP"] = f"{cap:g}"
+    with socket.socket() as s:
+        if s.connect_ex(("127.0.0.1", 7447)) == 0:
+            raise RuntimeError("127.0.0.1:7447 is in use on this host; compose publishes the router there")
+    timings = {}
+    t0 = time.perf_counter()
+    try:
+        _compose("up", "-d", "--no-build", env=env, timeout=timeout)
+        timings["up_healthy_s"] = time.perf_counter() - t0
+        sim = _compose("ps", "-q", "simulator", env=env).stdout.strip()
+        code = int(_run(["docker", "wait", sim], timeout=timeout).stdout.strip())
+        timings["scenario_s"] = time.perf_counter() - t0 - timings["up_healthy_s"]
+        _compose("stop", "-t", "20", env=env)
+        logs = _compose("logs", "--no-color", env=env, check=False).stdout
+        ps = _compose("ps", env=env, check=False).stdout
+    finally:
+        _compose("down", "-v", "--remove-orphans", env=env, check=False)
+    timings["total_s"] = time.perf_counter() - t0
+    return {"session": session, "simulator_exit": code, "logs": logs, "ps": ps, "timings": timings}
+
+
+def check(out: Path, run: dict) -> list[str]:
+    """Problems found (empty: all good)."""
+    from paas.runner import report
+
+    problems = []
+    session = run["session"]
+    if run["simulator_exit"] != 0:
+        problems.append(f"simulator exited {run['simulator_exit']}")
+    results = out / f"{session}.results.json"
+    if not results.exists():
+        return [*problems, f"no results file {results}"]
+    m = report.read_metrics(results)
+    print(report.format_metrics(m))
+    if m.end != "completed" or m.route_completion < 100.0:
+        problems.append(f"route not completed: {m.end}, RC {m.route_completion}")
+    if m.late_ticks:
+        problems.append(f"{m.late_ticks} late ticks: the agent did not answer every tick in time")
+    recording = out / f"{session}.mcap"
+    if not recording.exists():
+        return [*problems, f"no recording {recording}"]
+    rec = report.read_recording(recording, session)
+    print(report.format_recording(rec))
+    missing = EXPECTED_CHANNELS - set(rec.channels)
+    if missing:
+        problems.append(f"recording lacks channels {sorted(missing)}")
+    frames, commands = rec.channels.get("ground_truth", 0), rec.channels.get("agent/trajectory", 0)
+    if frames == 0 or commands != frames:
+        problems.append(f"{commands} agent commands for {frames} ground-truth frames")
+    if rec.planned != commands:
+        problems.append(
+            f"only {rec.planned} of {commands} commands came from the planner ({rec.safe_stops} safe stops)"
+        )
+    if "Traceback" in run["logs"]:
+        problems.append("a traceback in the container logs")
+    return problems
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m tests.compose.e2e", description=__doc__)
+    p.add_argument("--scenario", default="red_light_queue")
+    p.add_argument("--base", default=None, help=f"base image (default: {BASE_TAG}, made with debootstrap)")
+    p.add_argument("--skip-build", action="store_true", help=f"use the existing {IMAGE}")
+    p.add_argument("--json", dest="json_out", help="write the timings and problems as JSON here")
+    args = p.parse_args(argv)
+    reason = docker_unavailable(start=True)
+    if reason:
+        print(f"SKIP: {reason}", file=sys.stderr)
+        return 77
+    t0 = time.perf_counter()
+    timings = {}
+    base = args.base or BASE_TAG
+    if args.base is None:
+        timings["base_image_s"] = ensure_base_image(base)
+    if not args.skip_build:
+        timings["build_s"] = build(base)
+    with tempfile.TemporaryDirectory(prefix="paas-e2e-out-") as out:
+        os.chmod(out, 0o777)  # the image runs as uid 10001
+        run = up_one_scenario(Path(out), args.scenario)
+        timings.update(run["timings"])
+        problems = check(Path(out), run)
+    timings["all_s"] = time.perf_counter() - t0
+    print("timings: " + ", ".join(f"{k} {v:.1f}" for k, v in timings.items()))
+    if problems:
+        print("--- container logs (tail) ---\n" + run["logs"][-6000:])
+        print("PROBLEMS:\n  " + "\n  ".join(problems))
+    else:
+        print("compose end to end: OK")
+    if args.json_out:
+        Path(args.json_out).write_text(json.dumps({"timings": timings, "problems": problems}, indent=2))
+    return 1 if problems else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
