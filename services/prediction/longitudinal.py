@@ -17,10 +17,11 @@ taking the most restrictive of two leaders (the smaller interaction term):
 
 The desired speed ``v0(s)`` is the cruise speed lowered ahead of curves: ``min_j sqrt(vt_j^2 + 2 b
 (S_j - s))`` over the path nodes ``j`` ahead, ``vt_j = min(cruise, sqrt(a_lat / kappa_j))`` with
-``kappa_j`` the node's lane curvature.  Cruise speed: a vehicle that is cruising (|a| small, no leader
-or stop line within ``free_distance``) keeps its current speed, within [0.6, 1.1] x the lane limit;
-otherwise the limit x ``speed_factor``.  The driver parameters are unknown to an observer: they take
-the middle of plausible ranges (the defaults below).
+``kappa_j`` the node's lane curvature; the cruise speed comes from the observed speed and
+acceleration (:func:`cruise_speeds`).  What the model cannot see (a driver yielding, a leader in
+another lane) still shows in the observed acceleration: the difference between it and the model's
+first-step acceleration is kept as a residual that decays over ``residual_tau``.  The driver
+parameters are unknown to an observer: they take the middle of plausible ranges (the defaults below).
 
 Everything is vectorised over hypotheses; the only loop is over the ``n`` time steps.
 """
@@ -40,8 +41,14 @@ class IdmParams:
 
     a_max: float = 2.0
     """maximum acceleration, m/s^2"""
+    a_max_inverse: float = 2.5
+    """maximum acceleration assumed when inferring the desired speed from the observed one, m/s^2"""
     b: float = 3.0
     """comfortable deceleration, m/s^2"""
+    speed_factor: float = 0.875
+    """desired speed / lane limit of a vehicle whose cruise speed cannot be observed (standing, crawling)"""
+    crawl_ratio: float = 0.35
+    """below this share of the lane limit a vehicle is crawling, not cruising"""
     T: float = 1.4
     """desired time gap, s"""
     s0: float = 2.25
@@ -52,12 +59,6 @@ class IdmParams:
     """a red light is obeyed when stopping needs at most this deceleration, m/s^2"""
     a_lat: float = 3.0
     """lateral acceleration drivers keep to in curves, m/s^2"""
-    speed_factor: float = 0.875
-    """desired speed / lane limit when the cruise speed cannot be observed"""
-    cruise_accel: float = 0.3
-    """|a| below this counts as cruising, m/s^2"""
-    free_distance: float = 40.0
-    """no leader or stop line within this counts as a free road, m"""
     residual_tau: float = 1.0
     """decay time of the observed-minus-model acceleration, s"""
     emergency_decel: float = 9.0
@@ -70,11 +71,21 @@ def curve_speeds(kappa: np.ndarray, a_lat: float) -> np.ndarray:
     return np.where(k > 1e-4, np.sqrt(a_lat / np.maximum(k, 1e-9)), INF)
 
 
-def cruise_speeds(v: np.ndarray, a: np.ndarray, limit: np.ndarray, free: np.ndarray, p: IdmParams) -> np.ndarray:
-    """Desired speed per hypothesis: the observed speed when cruising, else at least a share of the limit."""
-    cruising = (np.abs(a) < p.cruise_accel) & (v > 1.0)
-    guess = np.maximum(v, p.speed_factor * limit)
-    return np.clip(np.where(cruising, v, guess), 0.6 * limit, 1.1 * limit)
+def cruise_speeds(v: np.ndarray, a: np.ndarray, limit: np.ndarray, p: IdmParams) -> np.ndarray:
+    """Desired speed per hypothesis, from the observed speed and acceleration (IDM's free-road law inverted).
+
+    On a free road IDM accelerates at ``a = a_max (1 - (v / v0)^4)``, so an observed ``a > 0`` means
+    ``v0 = v / (1 - a / a_max)^(1/4)`` (``a`` capped at 0.9 ``a_max``); a vehicle that is not
+    accelerating is taken to drive at its desired speed (braking is explained by the leaders and curves
+    of the model, or by the decaying residual).  The inversion uses the upper end of plausible
+    ``a_max`` (``a_max_inverse``: a smaller one overshoots badly when ``a`` is near it); capped at the
+    lane limit (or the current speed, when above it).  A vehicle crawling below ``crawl_ratio`` x the
+    limit is held by something (a queue, a yield), not cruising: it wants ``speed_factor`` x the limit.
+    """
+    acc = np.clip(a, 0.0, 0.9 * p.a_max_inverse)
+    v0 = np.maximum(v, 0.0) / (1.0 - acc / p.a_max_inverse) ** 0.25
+    v0 = np.where(v < p.crawl_ratio * limit, np.maximum(v0, p.speed_factor * limit), v0)
+    return np.minimum(v0, np.maximum(limit, v))
 
 
 def idm_profiles(
@@ -88,6 +99,7 @@ def idm_profiles(
     dt: float,
     p: IdmParams = IdmParams(),
     a0: np.ndarray | None = None,
+    lead_a: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(H, n + 1) speeds and distances travelled along the paths.
 
@@ -95,9 +107,10 @@ def idm_profiles(
     ``vt`` (H, M): target speed at each node (cruise and curve speed), m/s;
     ``v0`` (H,): current speed; ``lead_gap`` (H,): bumper-to-bumper gap to the leader now (inf: none);
     ``lead_v`` (H,): its speed; ``stop_gap`` (H,): front bumper to the stop line (inf: none), m;
-    ``a0`` (H,): the observed acceleration: the model's first-step error ``a0 - a_idm(0)`` is kept as
+    ``a0`` (H,): the observed acceleration (NaN: none, e.g. a standing vehicle's start): the model's first-step error ``a0 - a_idm(0)`` is kept as
     a residual decaying with time constant ``p.residual_tau`` (what the model cannot see, e.g. a
-    driver yielding, still shows in the first second).
+    driver yielding, still shows in the first second); ``lead_a`` (H,), when given, accelerates the
+    leader from ``lead_v`` (up to ``lead_v_max`` = 15 m/s): a standing queue that moves off.
     """
     h = len(v0)
     v = np.maximum(np.asarray(v0, float), 0.0).copy()
@@ -115,17 +128,23 @@ def idm_profiles(
         desired = np.maximum(np.where(np.isfinite(desired), desired, v), 0.5)
         free = p.a_max * (1.0 - (v / desired) ** 4)
         free = np.maximum(free, -p.b)
-        g_lead = lead_gap + lead_v * t - s
+        if lead_a is None:
+            lead_s, vl_now = lead_v * t, lead_v
+        else:
+            t_cap = np.clip((15.0 - lead_v) / np.maximum(lead_a, 1e-9), 0.0, t)
+            vl_now = lead_v + lead_a * t_cap
+            lead_s = lead_v * t_cap + 0.5 * lead_a * t_cap**2 + vl_now * (t - t_cap)
+        g_lead = lead_gap + lead_s - s
         g_stop = stop_gap - s
         inter = np.zeros(h)
-        for gap, vl, s0 in ((g_lead, lead_v, p.s0), (g_stop, 0.0, p.s0_stop)):
+        for gap, vl, s0 in ((g_lead, vl_now, p.s0), (g_stop, 0.0, p.s0_stop)):
             star = s0 + np.maximum(0.0, v * p.T + v * (v - vl) / sq)
             term = np.where(np.isfinite(gap), -p.a_max * (star / np.maximum(gap, 0.1)) ** 2, 0.0)
             inter = np.minimum(inter, term)
         acc = free + inter
         if a0 is not None:
             if residual is None:
-                residual = np.asarray(a0, float) - acc
+                residual = np.where(np.isfinite(a0), np.asarray(a0, float) - acc, 0.0)
             acc = acc + residual * np.exp(-t / p.residual_tau)
         acc = np.maximum(acc, -p.emergency_decel)
         v_next = np.maximum(v + acc * dt, 0.0)
@@ -136,14 +155,20 @@ def idm_profiles(
 
 
 def lane_curvatures(heading: np.ndarray, s: np.ndarray, lane: np.ndarray, n_lanes: int, window: int = 5) -> np.ndarray:
-    """Per lane, the largest |curvature| of its nodes (heading change per metre, smoothed over ``window`` nodes)."""
+    """Per lane, the largest |curvature| of its nodes (heading change per metre, smoothed over ``window`` nodes).
+
+    Built once per map (a loop over lanes is fine here); nodes of a lane are contiguous.
+    """
     kappa = np.zeros(n_lanes)
-    same = lane[1:] == lane[:-1]
-    dh = np.abs(np.angle(np.exp(1j * (heading[1:] - heading[:-1])))) / np.maximum(np.abs(s[1:] - s[:-1]), 1e-6)
-    k = np.where(same, dh, 0.0)
-    if len(k) >= window:
-        k = np.convolve(k, np.ones(window) / window, mode="same")
-    np.maximum.at(kappa, lane[:-1][same], k[same])
+    starts = np.flatnonzero(np.r_[True, lane[1:] != lane[:-1]])
+    ends = np.r_[starts[1:], len(lane)]
+    for a, b in zip(starts, ends, strict=True):
+        if b - a < 2:
+            continue
+        dh = np.abs(np.angle(np.exp(1j * np.diff(heading[a:b])))) / np.maximum(np.abs(np.diff(s[a:b])), 1e-6)
+        w = min(len(dh), window)
+        k = np.convolve(dh, np.ones(w) / w, mode="valid")
+        kappa[lane[a]] = max(kappa[lane[a]], float(k.max()))
     return kappa
 
 

@@ -11,6 +11,8 @@ stamp, one sample every ``dt`` up to ``horizon``):
 * **stopped vehicles** (v < ``stop_speed``): a stationary hypothesis (1 - ``start_probability``)
   and a "may start" one (``start_probability``, accelerating at ``start_accel``) along the most
   probable path;
+* **crawling vehicles** (below ``crawl_ratio`` x the lane limit): the most probable path twice, once
+  keeping the current speed (``hold_probability`` of that path's share) and once moving off;
 * **off-map vehicles** (no node match), **pedestrians** and **cyclists**: constant velocity;
   ``static`` actors: stationary;
 * unknown kinds and non-finite states are skipped with a logged warning.
@@ -56,6 +58,7 @@ class Predictor:
         turn_weighting: bool = True,
         stop_speed: float = 0.3,
         start_probability: float = 0.1,
+        hold_probability: float = 0.5,
         start_accel: float = 1.0,
         max_hypotheses: int = MAX_HYPOTHESES,
         interaction: bool = True,
@@ -75,6 +78,7 @@ class Predictor:
         self.turn_weighting = turn_weighting
         self.stop_speed = stop_speed
         self.start_probability = start_probability
+        self.hold_probability = hold_probability
         self.start_accel = start_accel
         self.max_hypotheses = max_hypotheses
         self.interaction = interaction
@@ -196,8 +200,13 @@ class Predictor:
                     flags[node] = code
         return flags
 
-    def _speeds(self, N, valid, S, me, occ, users, v, a, length, flags) -> np.ndarray:
-        """(H, n + 1) IDM speed profiles of the hypotheses (paths N, arc lengths S; see longitudinal)."""
+    def _speeds(self, N, valid, S, me, occ, users, v, a, length, flags, starting, holding) -> np.ndarray:
+        """(H, n + 1) IDM speed profiles of the hypotheses (paths N, arc lengths S; see longitudinal).
+
+        ``starting`` (H,) marks the "may start" hypotheses of stopped vehicles: they ignore stop lines
+        (the light may turn green) and their leader, if standing, moves off at ``start_accel`` too;
+        ``holding`` (H,) marks the "keeps crawling" hypotheses: their desired speed is the current one.
+        """
         p, H = self.idm, len(N)
         rows = np.arange(H)
         occupant = np.where(valid, occ[N], -1)
@@ -212,12 +221,16 @@ class Predictor:
         need = v * v / (2.0 * np.maximum(stop_gap - p.s0_stop, 0.1))
         kind = light[rows, np.maximum(js, 0)]
         obey = np.where(kind == 1, need <= p.hard_decel, need <= p.b)
-        stop_gap = np.where(obey, stop_gap, np.inf)
-        free = np.minimum(lead_gap, stop_gap) > p.free_distance
-        cruise = lon.cruise_speeds(v, a, self.node_limit[N[:, 0]], free, p)
+        stop_gap = np.where(obey & ~starting, stop_gap, np.inf)
+        lead_a = np.where(starting & (lead_v < self.stop_speed), self.start_accel, 0.0)
+        limit = self.node_limit[N[:, 0]]
+        cruise = np.where(starting, p.speed_factor * limit, lon.cruise_speeds(v, a, limit, p))
+        cruise = np.where(holding, np.maximum(v, 0.5), cruise)
         vt = np.minimum(cruise[:, None], self.node_curve_speed[N])
         S = np.where(valid, S, np.inf)
-        speeds, _ = lon.idm_profiles(S, vt, v, lead_gap, lead_v, stop_gap, self._n, self._dt, p, a0=a)
+        speeds, _ = lon.idm_profiles(
+            S, vt, v, lead_gap, lead_v, stop_gap, self._n, self._dt, p, a0=np.where(starting, np.nan, a), lead_a=lead_a
+        )
         return speeds
 
     def _vehicles(
@@ -252,7 +265,7 @@ class Predictor:
         py: list[np.ndarray] = []
         pn: list[np.ndarray] = []
         rows: list[tuple[str, float]] = []
-        x0, y0, yaw0, v0, a0, me, lens = [], [], [], [], [], [], []
+        x0, y0, yaw0, v0, a0, me, lens, starting, holding = [], [], [], [], [], [], [], [], []
         for k, (actor, node) in enumerate(zip(vehicles, nodes, strict=True)):
             if node is None:
                 self.stats["off_map"] += 1
@@ -271,7 +284,15 @@ class Predictor:
             else:
                 out[actor.id] = []
                 probs = [p.probability for p in paths]
-            for path, p in zip(paths, probs, strict=True):
+            holds = [False] * len(paths)
+            crawling = not stopped and v < self.idm.crawl_ratio * float(self.node_limit[node])
+            if self.interaction and crawling and paths and len(paths) < self.max_hypotheses:
+                # A crawling vehicle may go on crawling (a queue that stays slow) or move off.
+                paths, probs = [paths[0], *paths], [self.hold_probability * probs[0], *probs]
+                probs[1] -= probs[0]
+                holds = [True, *holds]
+                self.stats["crawling"] += 1
+            for path, p, hold in zip(paths, probs, holds, strict=True):
                 px.append(g.x[path.nodes])
                 py.append(g.y[path.nodes])
                 pn.append(path.nodes)
@@ -283,6 +304,8 @@ class Predictor:
                 a0.append(a)
                 me.append(k)
                 lens.append(actor.length)
+                starting.append(stopped)
+                holding.append(hold)
         if not rows:
             return
         X, Y, plen = padded_paths(px, py, g.step, extra=int(20 / g.step) + 12)
@@ -297,7 +320,20 @@ class Predictor:
             S = np.concatenate([np.zeros((len(pn), 1)), np.cumsum(seg, axis=1)], axis=1)
             self._n, self._dt = n, dt
             flags = self._stop_flags(gt) if gt is not None else np.zeros(g.n_nodes, np.int8)
-            speeds = self._speeds(N, valid, S, np.array(me), occ, (u_v, u_len), v0a, a0a, np.array(lens), flags)
+            speeds = self._speeds(
+                N,
+                valid,
+                S,
+                np.array(me),
+                occ,
+                (u_v, u_len),
+                v0a,
+                a0a,
+                np.array(lens),
+                flags,
+                np.array(starting, bool),
+                np.array(holding, bool),
+            )
         xs, ys, yaws = pure_pursuit(
             X, Y, np.array(x0), np.array(y0), np.array(yaw0), v0a, a0a, n, dt, spacing=g.step, speeds=speeds
         )
