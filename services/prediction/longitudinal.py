@@ -13,7 +13,8 @@ taking the most restrictive of two leaders (the smaller interaction term):
 * the nearest other road user on the same path (another vehicle or the ego whose matched node is
   on the path ahead), moving on at its current speed;
 * a standing leader at a stop line of the path whose light is red (if the vehicle can still stop
-  braking at most ``hard_decel``) or yellow (if it can stop comfortably, at ``b``).
+  braking at most ``hard_decel``) or yellow (if it can stop comfortably, at ``b``), or at the entry of
+  a junction connector governed by a stop sign of the map (unless the vehicle is already at the line).
 
 The desired speed ``v0(s)`` is the cruise speed lowered ahead of curves: ``min_j sqrt(vt_j^2 + 2 b
 (S_j - s))`` over the path nodes ``j`` ahead, ``vt_j = min(cruise, sqrt(a_lat / kappa_j))`` with
@@ -55,6 +56,8 @@ class IdmParams:
     """minimum gap to a vehicle, m"""
     s0_stop: float = 1.5
     """minimum gap of the front bumper to a stop line, m"""
+    at_line: float = 2.0
+    """a vehicle whose front is this close to a stop sign's line has stopped there and moves off, m"""
     hard_decel: float = 6.0
     """a red light is obeyed when stopping needs at most this deceleration, m/s^2"""
     a_lat: float = 3.0

@@ -94,6 +94,7 @@ class Predictor:
         kappa = lon.lane_curvatures(g.heading, g.s, g.lane, len(g.lane_keys)) if g.n_nodes else np.zeros(0)
         self.node_curve_speed = lon.curve_speeds(kappa, self.idm.a_lat)[g.lane] if g.n_nodes else np.zeros(0)
         self._lane_nodes_cache: dict[str, int | None] = {}
+        self.stop_sign_nodes = self._stop_sign_nodes(road_map)
         self.stats: Counter[str] = Counter()
         self.totals: Counter[str] = Counter()
         self.last_paths: dict[str, list[BranchPath]] = {}
@@ -187,9 +188,31 @@ class Predictor:
             self._lane_nodes_cache[key] = node
         return self._lane_nodes_cache[key]
 
+    def _stop_sign_nodes(self, road_map: RoadMap) -> np.ndarray:
+        """Per node, True at the entry of each junction connector a stop sign governs (from the map)."""
+        g = self.graph
+        flags = np.zeros(g.n_nodes, bool)
+        in_junction = {lane.key: lane.in_junction for lane in road_map.lanes_of_type(DRIVABLE_LANE_TYPES)}
+        for sig in getattr(road_map, "signals", ()):
+            if sig.kind != "stop":
+                continue
+            for key in sig.controlled_lanes:
+                try:
+                    li = g.lane_index(key)
+                except KeyError:
+                    continue
+                governed = (
+                    [li]
+                    if in_junction.get(key)
+                    else [j for j in g.lane_successors[li] if in_junction.get(g.lane_keys[j])]
+                )
+                for j in governed:
+                    flags[int(g.lane_first[j])] = True
+        return flags
+
     def _stop_flags(self, gt: GroundTruth) -> np.ndarray:
-        """Per node: 0, or 1 = stop line of a red light, 2 = of a yellow light."""
-        flags = np.zeros(self.graph.n_nodes, np.int8)
+        """Per node: 0, or 1 = stop line of a red light, 2 = of a yellow light, 3 = of a stop sign."""
+        flags = np.where(self.stop_sign_nodes, 3, 0).astype(np.int8)
         for light in gt.traffic_lights:
             code = {"red": 1, "yellow": 2}.get(str(light.state))
             if code is None:
@@ -220,7 +243,9 @@ class Predictor:
         stop_gap = np.where(js > 0, S[rows, np.maximum(js, 0)] - 0.5 * length, np.inf)
         need = v * v / (2.0 * np.maximum(stop_gap - p.s0_stop, 0.1))
         kind = light[rows, np.maximum(js, 0)]
-        obey = np.where(kind == 1, need <= p.hard_decel, need <= p.b)
+        # Red: stop if still possible; yellow: if comfortable; stop sign: always, unless already at the line
+        # (having stopped, it is moving off).
+        obey = np.where(kind == 1, need <= p.hard_decel, np.where(kind == 2, need <= p.b, stop_gap > p.at_line))
         stop_gap = np.where(obey & ~starting, stop_gap, np.inf)
         lead_a = np.where(starting & (lead_v < self.stop_speed), self.start_accel, 0.0)
         limit = self.node_limit[N[:, 0]]

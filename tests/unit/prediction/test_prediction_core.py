@@ -206,3 +206,78 @@ def test_bench_returns_timings(town01_path):
 
     r = bench(town01_path, vehicles=10, pedestrians=10, repeats=3, use_cache=False)
     assert r["median_ms"] > 0 and r["stats"]["vehicle"] == 10
+
+
+def _straight_run(g, length=60.0):
+    """(lane, first node) of a lane with at least ``length`` m of nearly straight centreline."""
+    for li in range(len(g.lane_keys)):
+        a = int(g.lane_first[li])
+        if g.lane_length[li] >= length + 5:
+            h = np.unwrap(g.heading[a : a + int(length)])
+            if np.ptp(h) < 0.02:
+                return li, a
+    raise AssertionError("no straight lane")
+
+
+def _car(g, node, v, a=0.0, name="car"):
+    return Actor(id=name, kind="vehicle", x=float(g.x[node]), y=float(g.y[node]), yaw=float(g.heading[node]), v=v, a=a)
+
+
+def _travel(p):
+    return float(np.sum(np.hypot(np.diff(p.x), np.diff(p.y))))
+
+
+def test_vehicle_brakes_for_a_standing_leader(graph01, predictor01, frame):
+    g = graph01
+    _, a = _straight_run(g)
+    car, leader = _car(g, a + 2, 8.0), _car(g, a + 32, 0.0, name="lead")
+    p = max(predictor01.predict(frame(car, leader))["car"], key=lambda h: h.probability)
+    assert _travel(p) < 30.0 - 2.0  # stops behind the leader instead of running into it
+    alone = max(predictor01.predict(frame(car))["car"], key=lambda h: h.probability)
+    assert _travel(alone) > 35.0
+
+
+def test_vehicle_stops_at_a_red_light_but_not_at_green(graph01, predictor01, frame):
+    from schemas.session import TrafficLight
+
+    g = graph01
+    li, a = _straight_run(g)
+    key = g.lane_keys[li]
+    line = a + 40
+    lane = f"{key.road}:{key.section}:{key.lane}"
+    car = _car(g, a + 2, 8.0)
+    for state, stops in (("red", True), ("green", False)):
+        light = TrafficLight(
+            id="tl", state=state, x=0.0, y=0.0, stop_x=[float(g.x[line])], stop_y=[float(g.y[line])], lanes=[lane]
+        )
+        gt = frame(car)
+        gt.traffic_lights = [light]
+        p = max(predictor01.predict(gt)["car"], key=lambda h: h.probability)
+        assert (_travel(p) < 38.0 - 0.5 * car.length) == stops, state
+
+
+def test_crawling_vehicle_gets_a_hold_and_a_move_off_hypothesis(graph01, predictor01, frame):
+    g = graph01
+    _, a = _straight_run(g)
+    preds = predictor01.predict(frame(_car(g, a + 2, 1.5)))["car"]
+    assert predictor01.stats["crawling"] == 1
+    travels = sorted(_travel(p) for p in preds)
+    assert travels[0] < 1.5 * 5.0 + 1.0  # keeps crawling
+    assert travels[-1] > 15.0  # moves off towards the lane's speed
+    assert abs(sum(p.probability for p in preds) - 1.0) < 1e-9
+
+
+def test_stop_signs_come_from_the_map(predictor01, cache_dir):
+    from services.prediction import Predictor
+    from tests.unit.prediction.conftest import _load, _town_path
+
+    assert not predictor01.stop_sign_nodes.any()  # Town01 has traffic lights but no stop signs
+    _town_path("Town10HD")
+    town10 = _load("Town10HD")
+    pred = Predictor(town10, cache_dir=str(cache_dir))
+    g, nodes = pred.graph, np.flatnonzero(pred.stop_sign_nodes)
+    assert len(nodes) >= 2
+    in_junction = {lane.key: lane.in_junction for lane in town10.lanes.values()}
+    for node in nodes:  # each one is the entry node of a junction connector
+        lane = int(g.lane[node])
+        assert node == g.lane_first[lane] and in_junction[g.lane_keys[lane]]
