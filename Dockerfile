@@ -25,7 +25,7 @@ print(next((x for x in d if x.replace(' ', '').lower().startswith('torch=')), ''
     elif [ -n "$torch" ]; then pip install --index-url "$TORCH_INDEX_URL" "$torch"; fi; \
     pip install $links . ; \
     rm -rf wheels build *.egg-info; \
-    (useradd --system --uid 10001 paas || adduser --system --uid 10001 paas); \
+    (useradd --system --create-home --uid 10001 paas || adduser --system --home /home/paas --uid 10001 paas); \
     paas --help > /dev/null
 USER paas
 EXPOSE 7447

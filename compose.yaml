@@ -87,6 +87,7 @@ services:
     restart: "no"
     environment:
       PAAS_MAPS_DIR: /maps
+      PAAS_SIMULATOR_STARTUP_TIMEOUT_S: "300" # the agent starts after prediction and localization are up
     volumes:
       - ${PAAS_OUT:-./out}:/data
       - ${PAAS_MAPS:-../shared/maps/carla}:/maps:ro

@@ -65,7 +65,7 @@ class FilterConfig:
     imu_wait_s: float = 0.2
     gnss_reanchor_after: int = 20
     reanchor_after: int = 5
-    converge_position_m: float = 1.0
+    converge_position_m: float = 0.5
     converge_heading_deg: float = 3.0
     diverge_position_m: float = 3.0
     max_fix_distance_m: float = 20_000.0

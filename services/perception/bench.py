@@ -1,8 +1,7 @@
 """LiDAR perception on simulator ground truth: ``paas bench perception [--json] [--scenarios ...]``.
 
-Each scenario runs without the bus (:class:`~services.simulator.run.SimRun`), the ego driven by the
-baseline lane-follower agent (the pipeline core + IDM, no planner: cheap and deterministic). At 10 Hz
-(every second tick) the LiDAR (:mod:`services.simulator.sensors.lidar`, with the town's roadside
+Each scenario runs without the bus, the ego driven by the baseline lane-follower agent
+(:func:`services.perception.drive.drive`). At 10 Hz (every second tick) the LiDAR (:mod:`services.simulator.sensors.lidar`, with the town's roadside
 statics) sweeps the world; the sweep goes through the wire format (msgpack encode + decode) into the
 perception core (:class:`~services.perception.pipeline.Perception`: classical detector + Kalman
 tracker, ego pose from ground truth). Scored against the world's ground truth by
@@ -56,28 +55,17 @@ def truths(gt, scan, max_range: float) -> tuple[list[Truth], list[Truth]]:
 
 
 def run_scenario(name: str, seed: int | None, seconds: float, det: DetectionScore, trk: TrackingScore, lat: dict):
-    from services.planner.pipeline.agent import PipelineAgent
-    from services.planner.pipeline.baseline import baseline_plan
-    from services.planner.pipeline.core import CoreConfig, PipelineCore
-    from services.simulator.run import SimRun
+    from services.perception.drive import drive
     from services.simulator.sensors.lidar import Lidar, LidarConfig
     from services.simulator.world.buildings import statics_for
-    from services.simulator.world.scenario import SCENARIO_DIR, load_scenario
 
-    sc = load_scenario(f"{SCENARIO_DIR}/{name}.yaml")
-    run = SimRun(sc, seed, session=f"bench-{name.replace('_', '-')}")
-    core = PipelineCore(run.world.roadmap, run.route, CoreConfig(speed_cap=sc.speed_cap))
-    agent = PipelineAgent(core, baseline_plan)
-    lidar = Lidar(LidarConfig(), statics_for(run.world.roadmap), seed=run.seed)
+    lidar: Lidar | None = None
     perception = Perception()
     trk.new_sequence()
     sweeps = 0
-    for _ in range(int(seconds / 0.05)):
-        if run.finished:
-            break
-        run.advance(agent(run.ground_truth()))
-        if run.world.tick % 2:
-            continue
+    for run in drive(name, seed, seconds):
+        if lidar is None:
+            lidar = Lidar(LidarConfig(), statics_for(run.world.roadmap), seed=run.seed)
         gt = run.ground_truth()
         t0, c0 = time.perf_counter(), time.process_time()
         scan = lidar.scan_world(run.world)

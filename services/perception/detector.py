@@ -11,31 +11,32 @@ clusters and candidate angles:
    points within `ground_band` of it, `ground_iterations` times; points more than `ground_height` above
    the final plane are obstacles.
 3. **Clustering**: the obstacle points below `max_obstacle_z` are binned into a BEV occupancy grid of
-   `cell` metres, dilated by `link` cells beyond `link_range` (there, gaps up to 2 link + 1 cells join:
-   sparse far rings and dropped returns do not split an object) and its 8-connected components (`scipy.ndimage.label`) are the clusters.
+   `cell` metres, dilated by `link` cells (beyond `link_range`; gaps up to 2 link + 1 cells join, so
+   sparse far rings and dropped returns do not split an object) and its 8-connected components
+   (`scipy.ndimage.label`) are the clusters.
 4. **Rejection**: clusters with fewer than `min_points` points, a BEV extent above `max_extent` (walls,
    building facades) or lying under any point higher than `max_height` (buildings, poles) are dropped.
+   Two people walking side by side (joined by the grid) are split at the widest empty stretch along
+   their principal axis (:func:`split_walkers`).
 5. **L-shape fitting** (Zhang et al. 2017, "Efficient L-shape fitting for vehicle detection using laser
    scanners", closeness criterion): for every candidate heading theta in [0, 90) deg at `angle_step`,
    each point's distance to the nearer of the two rectangle edges along e1 and e2 is d, and the score is
    sum(1 / max(d, d0)); the best theta gives the rectangle (all clusters and angles in one array pass).
-6. **Classes by size and height**: pedestrian (small footprint, 1-2.2 m tall), cyclist (1.2-2.2 m long,
-   0.3-1 m wide, 1.55-2.2 m tall; a thinner or lower one is taken for a vehicle's end), vehicle (otherwise, up to `max_extent`); the rest is dropped. Far away only one or two rings
-   reach an object, so the height test uses the highest the object can be without the next channel up
-   having hit it (top return + range x vertical resolution). A vehicle seen from one or two
-   sides is shorter than it is: when both its visible edges are short, the one nearer the prior width is
-   taken for its back or front; then its box is grown to the prior size (4.5 x 1.8 m; pedestrians 0.5 x 0.5 m)
-   away from the sensor (the hidden sides are the far ones). A cluster that "floats" (the next channel
-   below its lowest return passes above `max_floor` there and saw nothing) is a car's roof line seen
-   apart from its back when it has a vehicle's size, and is dropped; a floating pedestrian is a body
-   behind a car, and is kept.
-   Confidence grows with the number of points: 1 - exp(-n / n0) per class.
-   Two people walking side by side (joined by the grid) are split at the widest empty stretch along
-   their principal axis first (:func:`split_walkers`); a pedestrian's centre is put half a body behind
-   the centroid of its (near-side) points.
-7. **Duplicates** (a car's roof line seen behind its back, a side split by an occluder): greedy
-   non-maximum suppression per class by point count (BEV IoU > 0.05 or centre inside a kept box), and
-   small non-vehicle fragments inside a vehicle's box are dropped.
+6. **Classes by size and height** (:func:`classify`): pedestrian (footprint <= 1.2 x 1 m, 0.9-2.2 m
+   tall), cyclist (1.2-2.2 m long, 0.3-1 m wide, 1.55-2.2 m tall: a rider's head is above a car's roof),
+   vehicle (otherwise, up to `max_extent`); the rest is dropped. Far away only one or two rings reach an
+   object, so the minimum-height tests use the highest the object can be without the next channel up
+   having hit it (top return + range x vertical resolution).
+   **Boxes**: a vehicle seen from one or two sides is shorter than it is: when both visible edges are
+   short, the one nearer the prior width is taken for its back or front; then its box is grown to the
+   prior size (4.5 x 1.8 m) away from the sensor (the hidden sides are the far ones). A pedestrian's
+   centre is put half a body behind the centroid of its (near-side) points. A cluster that "floats"
+   (the next channel below its lowest return passes above `max_floor` there and saw nothing) is, at a
+   vehicle's size, a car's roof line seen apart from its back and is dropped; a floating pedestrian is a
+   body behind a car and is kept. Confidence grows with the points: 1 - exp(-n / n0) per class.
+7. **Duplicates** (a side split by an occluder): greedy non-maximum suppression per class by point count
+   (BEV IoU > 0.05 or centre inside a kept box); small non-vehicle fragments inside a vehicle's box are
+   dropped.
 """
 
 from __future__ import annotations
@@ -115,9 +116,7 @@ def fit_ground(xyz: np.ndarray, cfg: DetectorConfig) -> tuple[np.ndarray, tuple[
     return height <= cfg.ground_height, plane
 
 
-def cluster(
-    points: np.ndarray, mount: Extrinsics, cfg: DetectorConfig | None = None, vertical_resolution: float = 0.0225
-) -> Clusters:
+def cluster(points: np.ndarray, mount: Extrinsics, cfg: DetectorConfig | None = None) -> Clusters:
     """Steps 1-4 of the module doc on one sweep's (N, 4) sensor-frame points."""
     cfg = cfg or DetectorConfig()
     xyz = to_body(points, mount)
@@ -255,7 +254,7 @@ def detect(
     `vertical_resolution` is the angle between neighbouring channels, rad (default: 40 deg over 32 channels).
     """
     cfg = cfg or DetectorConfig()
-    cl = cluster(points, mount, cfg, vertical_resolution)
+    cl = cluster(points, mount, cfg)
     m = cl.cluster >= 0
     if not m.any():
         return []

@@ -34,6 +34,10 @@ from dataclasses import dataclass
 import numpy as np
 
 INF = np.inf
+FAR = 1e9
+"""Gap standing in for "no leader", m."""
+LEAD_V_MAX = 15.0
+"""A leader moving off accelerates up to this speed, m/s."""
 
 
 @dataclass(frozen=True)
@@ -110,45 +114,62 @@ def idm_profiles(
     ``vt`` (H, M): target speed at each node (cruise and curve speed), m/s;
     ``v0`` (H,): current speed; ``lead_gap`` (H,): bumper-to-bumper gap to the leader now (inf: none);
     ``lead_v`` (H,): its speed; ``stop_gap`` (H,): front bumper to the stop line (inf: none), m;
-    ``a0`` (H,): the observed acceleration (NaN: none, e.g. a standing vehicle's start): the model's first-step error ``a0 - a_idm(0)`` is kept as
-    a residual decaying with time constant ``p.residual_tau`` (what the model cannot see, e.g. a
+    ``a0`` (H,): the observed acceleration (NaN: none, e.g. a standing vehicle's start): the model's
+    first-step error ``a0 - a_idm(0)`` is kept as a residual decaying with time constant ``p.residual_tau`` (what the model cannot see, e.g. a
     driver yielding, still shows in the first second); ``lead_a`` (H,), when given, accelerates the
-    leader from ``lead_v`` (up to ``lead_v_max`` = 15 m/s): a standing queue that moves off.
+    leader from ``lead_v`` (up to ``LEAD_V_MAX``): a standing queue that moves off.
     """
-    h = len(v0)
+    h, m = S.shape
     v = np.maximum(np.asarray(v0, float), 0.0).copy()
     s = np.zeros(h)
     out_v, out_s = np.empty((h, n + 1)), np.empty((h, n + 1))
     out_v[:, 0], out_s[:, 0] = v, s
     sq = 2.0 * np.sqrt(p.a_max * p.b)
     finite = np.isfinite(S)
-    vt2 = np.where(finite, vt * vt, INF)
+    # desired(s)^2 = min over nodes j ahead of vt_j^2 + 2 b (S_j - s): a reverse running minimum of
+    # vt_j^2 + 2 b S_j, looked up at the first node ahead, and the target of the node being driven on.
+    W = np.where(finite, vt * vt + 2.0 * p.b * np.where(finite, S, 0.0), INF)
+    Q = np.minimum.accumulate(W[:, ::-1], axis=1)[:, ::-1]
+    here = np.where(finite, vt * vt, INF)
+    top = float(np.max(np.where(finite, S, 0.0))) + 1.0
+    span = top + 1.0
+    flat = (np.where(finite, S, top) + span * np.arange(h)[:, None]).ravel()
+    rows = np.arange(h)
+    Qf, here_f = Q.ravel(), here.ravel()
+    # Both leaders as columns, precomputed over time: position ahead of the start and speed; a missing
+    # leader stands 1e9 m away (its IDM term vanishes).
+    t = dt * np.arange(n)
+    lead_gap = np.where(np.isfinite(lead_gap), lead_gap, FAR)
+    stop_gap = np.where(np.isfinite(stop_gap), stop_gap, FAR)
+    la = np.zeros(h) if lead_a is None else np.asarray(lead_a, float)
+    t_cap = np.clip((LEAD_V_MAX - lead_v)[:, None] / np.maximum(la, 1e-9)[:, None], 0.0, t[None, :])
+    t_cap = np.where(la[:, None] > 0, t_cap, 0.0)
+    vl_t = lead_v[:, None] + la[:, None] * t_cap
+    lead_pos = lead_gap[:, None] + lead_v[:, None] * t_cap + 0.5 * la[:, None] * t_cap**2 + vl_t * (t - t_cap)
+    s0 = np.array([p.s0, p.s0_stop])
+    decay = np.exp(-t / p.residual_tau)
+    gaps = np.empty((h, 2))
+    vls = np.zeros((h, 2))
     residual = None
     for k in range(n):
-        t = k * dt
-        ahead = np.maximum(S - s[:, None], 0.0)
-        desired = np.sqrt(np.min(np.where(finite, vt2 + 2.0 * p.b * ahead, INF), axis=1))
-        desired = np.maximum(np.where(np.isfinite(desired), desired, v), 0.5)
-        free = p.a_max * (1.0 - (v / desired) ** 4)
-        free = np.maximum(free, -p.b)
-        if lead_a is None:
-            lead_s, vl_now = lead_v * t, lead_v
-        else:
-            t_cap = np.clip((15.0 - lead_v) / np.maximum(lead_a, 1e-9), 0.0, t)
-            vl_now = lead_v + lead_a * t_cap
-            lead_s = lead_v * t_cap + 0.5 * lead_a * t_cap**2 + vl_now * (t - t_cap)
-        g_lead = lead_gap + lead_s - s
-        g_stop = stop_gap - s
-        inter = np.zeros(h)
-        for gap, vl, s0 in ((g_lead, vl_now, p.s0), (g_stop, 0.0, p.s0_stop)):
-            star = s0 + np.maximum(0.0, v * p.T + v * (v - vl) / sq)
-            term = np.where(np.isfinite(gap), -p.a_max * (star / np.maximum(gap, 0.1)) ** 2, 0.0)
-            inter = np.minimum(inter, term)
+        i = np.searchsorted(flat, np.minimum(s, top) + span * rows) - m * rows
+        base = m * rows
+        ahead = np.where(i < m, Qf[base + np.minimum(i, m - 1)] - 2.0 * p.b * s, INF)
+        desired2 = np.minimum(ahead, here_f[base + np.maximum(i - 1, 0)])
+        desired = np.sqrt(np.maximum(desired2, 0.0))
+        desired = np.maximum(np.where(desired < INF, desired, v), 0.5)
+        free = np.maximum(p.a_max * (1.0 - (v / desired) ** 4), -p.b)
+        gaps[:, 0] = lead_pos[:, k] - s
+        gaps[:, 1] = stop_gap - s
+        vls[:, 0] = vl_t[:, k]
+        vc = v[:, None]
+        star = s0 + np.maximum(0.0, vc * p.T + vc * (vc - vls) / sq)
+        inter = np.minimum((-p.a_max * (star / np.maximum(gaps, 0.1)) ** 2).min(axis=1), 0.0)
         acc = free + inter
         if a0 is not None:
             if residual is None:
                 residual = np.where(np.isfinite(a0), np.asarray(a0, float) - acc, 0.0)
-            acc = acc + residual * np.exp(-t / p.residual_tau)
+            acc = acc + residual * decay[k]
         acc = np.maximum(acc, -p.emergency_decel)
         v_next = np.maximum(v + acc * dt, 0.0)
         s = s + 0.5 * (v + v_next) * dt

@@ -253,10 +253,18 @@ class Predictor:
         cruise = np.where(holding, np.maximum(v, 0.5), cruise)
         vt = np.minimum(cruise[:, None], self.node_curve_speed[N])
         S = np.where(valid, S, np.inf)
+        # IDM is integrated at twice the output step (its dynamics are slow next to 0.2 s), then
+        # interpolated back: half the per-step numpy calls.
+        n, dt = self._n, self._dt
+        coarse = (n + 1) // 2
         speeds, _ = lon.idm_profiles(
-            S, vt, v, lead_gap, lead_v, stop_gap, self._n, self._dt, p, a0=np.where(starting, np.nan, a), lead_a=lead_a
+            S, vt, v, lead_gap, lead_v, stop_gap, coarse, 2 * dt, p, a0=np.where(starting, np.nan, a), lead_a=lead_a
         )
-        return speeds
+        t_out, t_in = dt * np.arange(n + 1), 2 * dt * np.arange(coarse + 1)
+        frac = np.interp(t_out, t_in, np.arange(coarse + 1))
+        lo = np.minimum(frac.astype(int), coarse - 1) if coarse else np.zeros(n + 1, int)
+        w = frac - lo
+        return speeds[:, lo] * (1.0 - w) + speeds[:, np.minimum(lo + 1, coarse)] * w
 
     def _vehicles(
         self,

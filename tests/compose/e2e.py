@@ -12,8 +12,9 @@ runs as root, it starts one: `dockerd --storage-driver=vfs --iptables=false --br
 
 Checks: the simulator exited 0 with its route completed and no late tick; the recording (written by
 the recorder container into the mounted PAAS_OUT) holds the expected channels; the planner answered
-every tick (one agent command per ground-truth frame, each planned by the planner, no pipeline safe
-stop). Prints the time of each phase.
+every tick (one agent command per ground-truth frame, a reply to every plan request, no safe stop for
+want of a plan - the pipeline's safe stops while localization converges at the start are allowed); with `--planners N` (`--scale planner=N`, default 2) the replies came from N replicas (they
+share the queries). Prints the time of each phase.
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ EXPECTED_CHANNELS = {
     "planner/request",
     "planner/reply",
     "predictions",
+    "localization/estimate",
 }
 
 
@@ -160,7 +162,7 @@ def _compose(*args: str, env: dict[str, str], timeout: float = 600, check: bool 
     return _run(["docker-compose", "-f", str(COMPOSE), "-p", PROJECT, *args], env=env, timeout=timeout, check=check)
 
 
-def up_one_scenario(out: Path, scenario: str, *, timeout: float = 600) -> dict:
+def up_one_scenario(out: Path, scenario: str, *, planners: int = 1, timeout: float = 600) -> dict:
     """`docker-compose up -d`, wait for the simulator container, stop (the recorder finalises), collect, down."""
     from paas.runner.cli import _speed_cap
 
@@ -177,7 +179,7 @@ def up_one_scenario(out: Path, scenario: str, *, timeout: float = 600) -> dict:
     timings = {}
     t0 = time.perf_counter()
     try:
-        _compose("up", "-d", "--no-build", env=env, timeout=timeout)
+        _compose("up", "-d", "--no-build", "--scale", f"planner={planners}", env=env, timeout=timeout)
         timings["up_healthy_s"] = time.perf_counter() - t0
         sim = _compose("ps", "-q", "simulator", env=env).stdout.strip()
         code = int(_run(["docker", "wait", sim], timeout=timeout).stdout.strip())
@@ -188,7 +190,30 @@ def up_one_scenario(out: Path, scenario: str, *, timeout: float = 600) -> dict:
     finally:
         _compose("down", "-v", "--remove-orphans", env=env, check=False)
     timings["total_s"] = time.perf_counter() - t0
-    return {"session": session, "simulator_exit": code, "logs": logs, "ps": ps, "timings": timings}
+    return {
+        "session": session,
+        "simulator_exit": code,
+        "logs": logs,
+        "ps": ps,
+        "timings": timings,
+        "planners": planners,
+    }
+
+
+def _served_by(recording: Path, session: str) -> dict[str, int]:
+    """Plan replies per answering planner instance (container hostname-pid), from the recording."""
+    import msgspec
+
+    from schemas import keys
+    from services.recorder.core import read_messages
+
+    topic = keys.session_planner_reply(session)
+    counts: dict[str, int] = {}
+    for _schema, channel, message in read_messages(recording):
+        if channel.topic == topic:
+            who = str(msgspec.msgpack.decode(message.data).get("served_by", ""))
+            counts[who] = counts.get(who, 0) + 1
+    return counts
 
 
 def check(out: Path, run: dict) -> list[str]:
@@ -219,10 +244,16 @@ def check(out: Path, run: dict) -> list[str]:
     frames, commands = rec.channels.get("ground_truth", 0), rec.channels.get("agent/trajectory", 0)
     if frames == 0 or commands != frames:
         problems.append(f"{commands} agent commands for {frames} ground-truth frames")
-    if rec.planned != commands:
-        problems.append(
-            f"only {rec.planned} of {commands} commands came from the planner ({rec.safe_stops} safe stops)"
-        )
+    requests, replies = rec.channels.get("planner/request", 0), rec.channels.get("planner/reply", 0)
+    if requests == 0 or replies != requests:
+        problems.append(f"the planner answered {replies} of {requests} plan requests")
+    planner_stops = {k: n for k, n in rec.commands.items() if k[1] != "planner" and k[2].startswith("planner")}
+    if planner_stops:
+        problems.append(f"safe stops because the planner did not answer: {planner_stops}")
+    served = _served_by(recording, session)
+    print(f"plan replies served by: {served}")
+    if len(served) != run["planners"]:
+        problems.append(f"{run['planners']} planner replicas, but replies came from {sorted(served)}")
     if "Traceback" in run["logs"]:
         problems.append("a traceback in the container logs")
     return problems
@@ -233,6 +264,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scenario", default="red_light_queue")
     p.add_argument("--base", default=None, help=f"base image (default: {BASE_TAG}, made with debootstrap)")
     p.add_argument("--skip-build", action="store_true", help=f"use the existing {IMAGE}")
+    p.add_argument("--planners", type=int, default=2, help="planner replicas (docker-compose --scale planner=N)")
     p.add_argument("--json", dest="json_out", help="write the timings and problems as JSON here")
     args = p.parse_args(argv)
     reason = docker_unavailable(start=True)
@@ -248,7 +280,7 @@ def main(argv: list[str] | None = None) -> int:
         timings["build_s"] = build(base)
     with tempfile.TemporaryDirectory(prefix="paas-e2e-out-") as out:
         os.chmod(out, 0o777)  # the image runs as uid 10001
-        run = up_one_scenario(Path(out), args.scenario)
+        run = up_one_scenario(Path(out), args.scenario, planners=args.planners)
         timings.update(run["timings"])
         problems = check(Path(out), run)
     timings["all_s"] = time.perf_counter() - t0

@@ -30,6 +30,6 @@ def test_compose_up_runs_one_recorded_scenario_end_to_end():
     e2e.build(e2e.BASE_TAG)
     with tempfile.TemporaryDirectory(prefix="paas-e2e-out-") as out:
         os.chmod(out, 0o777)  # the image runs as uid 10001
-        run = e2e.up_one_scenario(Path(out), "red_light_queue")
+        run = e2e.up_one_scenario(Path(out), "red_light_queue", planners=2)
         problems = e2e.check(Path(out), run)
     assert not problems, "\n".join(problems) + "\n--- logs ---\n" + run["logs"][-6000:]

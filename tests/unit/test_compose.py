@@ -30,7 +30,9 @@ def services(doc) -> dict:
 def test_no_obsolete_top_level_keys(doc):
     assert "version" not in doc
     assert "name" not in doc
-    assert set(doc) - {"services", "networks", "volumes", "configs", "secrets"} <= {k for k in doc if k.startswith("x-")}
+    assert set(doc) - {"services", "networks", "volumes", "configs", "secrets"} <= {
+        k for k in doc if k.startswith("x-")
+    }
 
 
 def test_every_service_is_a_paas_command_of_one_image(services):
@@ -77,7 +79,15 @@ def test_start_order_follows_healthy_dependencies(services):
         for dep, spec in (svc.get("depends_on") or {}).items():
             assert spec == {"condition": "service_healthy"}, (name, dep)
     deps = {n: list(s.get("depends_on") or {}) for n, s in services.items()}
-    assert rc.start_order(deps) == ["router", "planner", "recorder", "simulator", "prediction", "localization", "pipeline"]
+    assert rc.start_order(deps) == [
+        "router",
+        "planner",
+        "recorder",
+        "simulator",
+        "prediction",
+        "localization",
+        "pipeline",
+    ]
     # the recorder is up before the first tick, the pipeline (which starts the clock) last
     assert {"planner", "recorder"} <= set(deps["simulator"])
     assert {"planner", "prediction", "localization"} <= set(deps["pipeline"])
@@ -104,7 +114,7 @@ def test_scenario_session_and_output_come_from_variables(doc):
     assert sim["command"][sim["command"].index("--scenario") + 1] == "scenarios/cut_in.yaml"
     assert sim["command"][sim["command"].index("--session") + 1] == "s1"
     assert sim["volumes"] == ["/tmp/o:/data", "../shared/maps/carla:/maps:ro"]
-    assert sim["environment"] == {"PAAS_MAPS_DIR": "/maps"}, "the simulator loads the towns from the mount"
+    assert sim["environment"]["PAAS_MAPS_DIR"] == "/maps", "the simulator loads the towns from the mount"
     rec = rc.interpolate_tree(doc["services"]["recorder"], env)
     assert rec["command"][2] == "/data/s1.mcap"
     defaults = rc.interpolate_tree(doc["services"]["simulator"], {})
@@ -125,8 +135,10 @@ def _compose_cli() -> list[str] | None:
 def test_docker_compose_config_accepts_it():
     cli_ = _compose_cli()
     if cli_ is None:
-        pytest.skip("SKIPPED: docker-compose (or the docker compose plugin) is not installed, so compose.yaml was "
-                    "not checked by `docker-compose config`; only the structural tests above ran")
+        pytest.skip(
+            "SKIPPED: docker-compose (or the docker compose plugin) is not installed, so compose.yaml was "
+            "not checked by `docker-compose config`; only the structural tests above ran"
+        )
     result = subprocess.run(
         [*cli_, "-f", str(COMPOSE), "config", "-q"], capture_output=True, text=True, timeout=60, cwd=REPO
     )
