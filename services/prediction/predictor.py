@@ -13,6 +13,9 @@ stamp, one sample every ``dt`` up to ``horizon``):
   probable path;
 * **crawling vehicles** (below ``crawl_ratio`` x the lane limit): the most probable path twice, once
   keeping the current speed (``hold_probability`` of that path's share) and once moving off;
+* **vehicles approaching a junction** that could still stop comfortably before its connector: the
+  most probable path also once stopping at the connector's entry (``yield_probability`` of its share:
+  giving way under rules and traffic the model does not see);
 * **off-map vehicles** (no node match), **pedestrians** and **cyclists**: constant velocity;
   ``static`` actors: stationary;
 * unknown kinds and non-finite states are skipped with a logged warning.
@@ -58,7 +61,8 @@ class Predictor:
         turn_weighting: bool = True,
         stop_speed: float = 0.3,
         start_probability: float = 0.1,
-        hold_probability: float = 0.5,
+        hold_probability: float = 0.3,
+        yield_probability: float = 0.35,
         start_accel: float = 1.0,
         max_hypotheses: int = MAX_HYPOTHESES,
         interaction: bool = True,
@@ -79,6 +83,7 @@ class Predictor:
         self.stop_speed = stop_speed
         self.start_probability = start_probability
         self.hold_probability = hold_probability
+        self.yield_probability = yield_probability
         self.start_accel = start_accel
         self.max_hypotheses = max_hypotheses
         self.interaction = interaction
@@ -95,6 +100,11 @@ class Predictor:
         self.node_curve_speed = lon.curve_speeds(kappa, self.idm.a_lat)[g.lane] if g.n_nodes else np.zeros(0)
         self._lane_nodes_cache: dict[str, int | None] = {}
         self.stop_sign_nodes = self._stop_sign_nodes(road_map)
+        in_junction = {lane.key: lane.in_junction for lane in road_map.lanes_of_type(DRIVABLE_LANE_TYPES)}
+        self.junction_entry_nodes = np.zeros(g.n_nodes, bool)
+        for li, key in enumerate(g.lane_keys):
+            if in_junction.get(key):
+                self.junction_entry_nodes[int(g.lane_first[li])] = True
         self.stats: Counter[str] = Counter()
         self.totals: Counter[str] = Counter()
         self.last_paths: dict[str, list[BranchPath]] = {}
@@ -223,12 +233,21 @@ class Predictor:
                     flags[node] = code
         return flags
 
-    def _speeds(self, N, valid, S, me, occ, users, v, a, length, flags, starting, holding) -> np.ndarray:
+    def _entry_ahead(self, nodes: np.ndarray, v: float, length: float) -> bool:
+        """Whether the path enters a junction connector ahead where the vehicle could still stop comfortably."""
+        hit = np.flatnonzero(self.junction_entry_nodes[nodes[1:]])
+        if not len(hit):
+            return False
+        gap = (hit[0] + 1) * self.graph.step - 0.5 * length - self.idm.s0_stop
+        return gap > 0.5 and v * v / (2.0 * gap) <= self.idm.b
+
+    def _speeds(self, N, valid, S, me, occ, users, v, a, length, flags, starting, holding, yielding) -> np.ndarray:
         """(H, n + 1) IDM speed profiles of the hypotheses (paths N, arc lengths S; see longitudinal).
 
         ``starting`` (H,) marks the "may start" hypotheses of stopped vehicles: they ignore stop lines
         (the light may turn green) and their leader, if standing, moves off at ``start_accel`` too;
-        ``holding`` (H,) marks the "keeps crawling" hypotheses: their desired speed is the current one.
+        ``holding`` (H,) marks the "keeps crawling" hypotheses: their desired speed is the current one;
+        ``yielding`` (H,) the "gives way" ones: they stop at the entry of the next junction connector.
         """
         p, H = self.idm, len(N)
         rows = np.arange(H)
@@ -248,8 +267,14 @@ class Predictor:
         obey = np.where(kind == 1, need <= p.hard_decel, np.where(kind == 2, need <= p.b, stop_gap > p.at_line))
         stop_gap = np.where(obey & ~starting, stop_gap, np.inf)
         lead_a = np.where(starting & (lead_v < self.stop_speed), self.start_accel, 0.0)
+        je = lon.first_hit(valid & self.junction_entry_nodes[N])
+        entry_gap = np.where(je > 0, S[rows, np.maximum(je, 0)] - 0.5 * length, np.inf)
+        stop_gap = np.where(yielding, np.minimum(stop_gap, entry_gap), stop_gap)
         limit = self.node_limit[N[:, 0]]
         cruise = np.where(starting, p.speed_factor * limit, lon.cruise_speeds(v, a, limit, p))
+        # On a bend driven at its curve speed, the observed speed says nothing of the cruise speed after it.
+        curve_bound = self.node_curve_speed[N[:, 0]] <= 1.15 * v + 0.5
+        cruise = np.where(curve_bound, np.maximum(cruise, p.speed_factor * limit), cruise)
         cruise = np.where(holding, np.maximum(v, 0.5), cruise)
         vt = np.minimum(cruise[:, None], self.node_curve_speed[N])
         S = np.where(valid, S, np.inf)
@@ -298,7 +323,7 @@ class Predictor:
         py: list[np.ndarray] = []
         pn: list[np.ndarray] = []
         rows: list[tuple[str, float]] = []
-        x0, y0, yaw0, v0, a0, me, lens, starting, holding = [], [], [], [], [], [], [], [], []
+        x0, y0, yaw0, v0, a0, me, lens, starting, holding, yielding = [], [], [], [], [], [], [], [], [], []
         for k, (actor, node) in enumerate(zip(vehicles, nodes, strict=True)):
             if node is None:
                 self.stats["off_map"] += 1
@@ -318,14 +343,25 @@ class Predictor:
                 out[actor.id] = []
                 probs = [p.probability for p in paths]
             holds = [False] * len(paths)
+            yields = [False] * len(paths)
             crawling = not stopped and v < self.idm.crawl_ratio * float(self.node_limit[node])
             if self.interaction and crawling and paths and len(paths) < self.max_hypotheses:
                 # A crawling vehicle may go on crawling (a queue that stays slow) or move off.
                 paths, probs = [paths[0], *paths], [self.hold_probability * probs[0], *probs]
                 probs[1] -= probs[0]
                 holds = [True, *holds]
+                yields = [False, *yields]
                 self.stats["crawling"] += 1
-            for path, p, hold in zip(paths, probs, holds, strict=True):
+            elif self.interaction and not stopped and paths and len(paths) < self.max_hypotheses:
+                entry = self._entry_ahead(paths[0].nodes, v, actor.length)
+                if entry:
+                    # It may have to give way at the junction ahead (rules and traffic the model cannot see).
+                    paths, probs = [paths[0], *paths], [self.yield_probability * probs[0], *probs]
+                    probs[1] -= probs[0]
+                    holds = [False, *holds]
+                    yields = [True, *yields]
+                    self.stats["may_yield"] += 1
+            for path, p, hold, give_way in zip(paths, probs, holds, yields, strict=True):
                 px.append(g.x[path.nodes])
                 py.append(g.y[path.nodes])
                 pn.append(path.nodes)
@@ -339,6 +375,7 @@ class Predictor:
                 lens.append(actor.length)
                 starting.append(stopped)
                 holding.append(hold)
+                yielding.append(give_way)
         if not rows:
             return
         X, Y, plen = padded_paths(px, py, g.step, extra=int(20 / g.step) + 12)
@@ -366,6 +403,7 @@ class Predictor:
                 flags,
                 np.array(starting, bool),
                 np.array(holding, bool),
+                np.array(yielding, bool),
             )
         xs, ys, yaws = pure_pursuit(
             X, Y, np.array(x0), np.array(y0), np.array(yaw0), v0a, a0a, n, dt, spacing=g.step, speeds=speeds
