@@ -123,9 +123,11 @@ services:
 
   pipeline:
     <<: *paas
-    # The agent: session inputs -> plan requests to the planner -> the ego's trajectory; exits with the run.
+    # The agent: session inputs -> plan requests to the planner -> the ego's trajectory. It stays up after
+    # the run, so the simulator is the one container that exits (`--exit-code-from simulator` stops the rest).
     command: ["paas", "pipeline", "--connect", "tcp/router:7447", "--session", "${PAAS_SESSION:-demo}"]
     environment:
+      PAAS_PIPELINE_EXIT_WHEN_FINISHED: "false"
       PAAS_PIPELINE_SPEED_CAP: ${PAAS_SPEED_CAP:-10.0}
       PAAS_PIPELINE_PLANNER_TIMEOUT_S: ${PAAS_PLANNER_TIMEOUT:-0.3}
     restart: on-failure

@@ -284,6 +284,9 @@ def format_run(fr: FaultRun) -> str:
         + ", ".join(f"{k} {v}" for k, v in fr.exit_codes.items())
         + (f"; NOT clean: {', '.join(crashed)}" if crashed else "")
     )
+    if fr.tracebacks:
+        i = fr.log.find("Traceback")
+        lines.append("first traceback:\n" + fr.log[max(0, fr.log.rfind("\n", 0, i - 200)) : i + 2500])
     return "\n".join(lines)
 
 

@@ -50,5 +50,8 @@ def test_demo_runs_the_compose_services_and_a_recorded_scenario(tmp_path: Path):
     assert topics.get("agent/trajectory", 0) > 100 and topics.get("ground_truth", 0) > 100, topics
     assert topics.get("predictions", 0) > 0, "the prediction service ran in the loop"
     cmds = re.search(r"agent commands: (\d+): (\d+) from the planner", text)
-    assert cmds and int(cmds[2]) >= 0.95 * int(cmds[1]), "the planner answered (nearly) every tick, not safe stops"
+    assert cmds and int(cmds[1]) == topics["ground_truth"], "one agent command per frame"
+    # safe stops while localization converges at the start are by design; for want of a plan they are not
+    no_plan = sum(int(n) for n in re.findall(r"^\s+(\d+) x planner", text, re.M))
+    assert no_plan <= 0.02 * int(cmds[1]), f"the planner answered (nearly) every tick: {no_plan} safe stops"
     assert "all services stopped cleanly" in text

@@ -95,7 +95,10 @@ def test_start_order_follows_healthy_dependencies(services):
 
 def test_one_shot_services_and_restart_policies(services):
     assert services["simulator"]["restart"] == "no", "one scenario run, then the stack stops"
-    assert services["pipeline"]["restart"] == "on-failure", "it exits 0 with the session"
+    assert services["pipeline"]["restart"] == "on-failure", "restarted after a crash, not after a clean stop"
+    assert services["pipeline"]["environment"]["PAAS_PIPELINE_EXIT_WHEN_FINISHED"] == "false", (
+        "only the simulator exits"
+    )
     assert services["recorder"]["restart"] == "no", "a restart would replace the recording"
     for name in ("router", "planner", "prediction", "localization"):
         assert services[name]["restart"] == "unless-stopped", name

@@ -149,7 +149,7 @@ class Pipeline:
         )[:1]
         if reply.status != "ok" or not reply.xodr:
             detail = reply.error.message if reply.error else "empty map"
-            raise bus.QueryFailed(f"map of session {self.sid}: {reply.status}: {detail}")
+            raise bus.QueryFailedError(f"map of session {self.sid}: {reply.status}: {detail}")
         road_map = load_road_map(reply.xodr)
         log.info("map %s: %d lanes, %d signals", reply.town or "?", len(road_map.lanes), len(road_map.signals))
         return road_map
