@@ -14,6 +14,8 @@ BENCHES = {
     "faults": "paas.runner.faults:main",
     "lidar": "services.simulator.sensors.lidar_bench:main",
     "perception": "services.perception.bench:main",
+    "camera": "services.simulator.sensors.camera:bench",
+    "lights": "services.perception.lights.bench:main",
 }
 """Benchmark entry points, `module:function(argv) -> int | None`, imported only when run."""
 

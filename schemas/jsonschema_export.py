@@ -13,7 +13,7 @@ from pathlib import Path
 
 import msgspec
 
-from schemas import navigation, perception, planner, session
+from schemas import camera, navigation, perception, planner, session
 from schemas.common import ERROR_CODES, SCHEMA_VERSION
 
 OUT_DIR = Path(__file__).resolve().parent / "jsonschema"
@@ -32,6 +32,8 @@ MESSAGES: dict[str, type] = {
     "session_lidar": perception.LidarSweep,
     "session_detections": perception.Detections,
     "session_tracks": perception.TrackedObjects,
+    "session_camera": camera.CameraImage,
+    "session_light_observations": camera.LightObservations,
     "session_gnss": navigation.GnssFix,
     "session_imu": navigation.ImuSample,
     "session_speedometer": navigation.SpeedSample,

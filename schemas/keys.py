@@ -117,6 +117,17 @@ def session_tracks(session_id: str) -> str:
     return session(session_id, "perception", "tracks")
 
 
+# Camera channels (schemas/camera.py has their messages).
+def session_camera(session_id: str) -> str:
+    """CameraImage: the simulator's front RGB camera (JPEG by default), 10 Hz."""
+    return session(session_id, "sensors", "camera")
+
+
+def session_light_observations(session_id: str) -> str:
+    """LightObservations: the ego's traffic-light state at the next junction, Z_ego (the perception service)."""
+    return session(session_id, "perception", "lights")
+
+
 # Navigation sensors and the localization estimate (schemas/navigation.py has their messages).
 def session_gnss(session_id: str) -> str:
     """GnssFix: the simulator's GNSS (10 Hz by default)."""

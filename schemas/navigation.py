@@ -76,7 +76,9 @@ class EgoEstimate(Struct, kw_only=True):
     v: Annotated[float, M(description="speed, m/s")] = 0.0
     a: Annotated[float, M(description="longitudinal acceleration, m/s^2")] = 0.0
     yaw_rate: Annotated[float, M(description="bias-corrected gyro z, low-passed (0.2 s), rad/s")] = 0.0
-    kappa: Annotated[float, M(description="path curvature yaw_rate v / (v^2 + 1), 1/m (yaw_rate / v when fast)")] = 0.0
+    kappa: Annotated[
+        float, M(description="path curvature yaw_rate v / (v^2 + 0.09), 1/m (yaw_rate / v above ~1 m/s)")
+    ] = 0.0
     covariance: Annotated[
         list[float], M(description="5x5 row-major covariance of [x, y, yaw, v, a] (SI units); empty before start-up")
     ] = []

@@ -50,7 +50,7 @@ REOPEN = {  # measurement -> (state index, variance added) when it was gated too
     "accel": ((IA, 25.0),),
     "speed": ((IV, 4.0),),
 }
-KAPPA_V0 = 1.0  # m/s: curvature = yaw_rate v / (v^2 + V0^2), which is yaw_rate / v above a few m/s
+KAPPA_V0 = 0.3  # m/s: curvature = yaw_rate v / (v^2 + V0^2), which is yaw_rate / v above ~1 m/s
 
 
 @dataclass(frozen=True)

@@ -54,14 +54,19 @@ def truths(gt, scan, max_range: float) -> tuple[list[Truth], list[Truth]]:
     return body, world
 
 
-def run_scenario(name: str, seed: int | None, seconds: float, det: DetectionScore, trk: TrackingScore, lat: dict):
+def run_scenario(name: str, seed: int | None, seconds: float, det, trk, lat, detectors=None) -> int:
+    """Drive `name` and score every sweep; `det`, `trk`, `lat` are one detector's accumulators, or, with
+    `detectors` (a list of DetectorConfig), lists of them, one per detector, all fed the same sweeps."""
     from services.perception.drive import drive
     from services.simulator.sensors.lidar import Lidar, LidarConfig
     from services.simulator.world.buildings import statics_for
 
+    if detectors is None:
+        detectors, det, trk, lat = [None], [det], [trk], [lat]
     lidar: Lidar | None = None
-    perception = Perception()
-    trk.new_sequence()
+    perceptions = [Perception(d) for d in detectors]
+    for t in trk:
+        t.new_sequence()
     sweeps = 0
     for run in drive(name, seed, seconds):
         if lidar is None:
@@ -70,22 +75,24 @@ def run_scenario(name: str, seed: int | None, seconds: float, det: DetectionScor
         t0, c0 = time.perf_counter(), time.process_time()
         scan = lidar.scan_world(run.world)
         t1 = time.perf_counter()
-        lat["scan_cpu"].append(time.process_time() - c0)
+        scan_cpu = time.process_time() - c0
         wire = msgspec.msgpack.encode(lidar.sweep_message(scan, session=run.session, tick=gt.tick, stamp_end=gt.stamp))
         sweep = msgspec.msgpack.decode(wire, type=LidarSweep)
         t2 = time.perf_counter()
-        c2 = time.process_time()
-        dets, tracks = perception.process(sweep, (gt.ego.x, gt.ego.y, gt.ego.yaw))
-        lat["perception_cpu"].append(time.process_time() - c2)
-        tm = perception.timing
-        lat["scan"].append(t1 - t0)
-        lat["wire"].append(t2 - t1)
-        lat["detect"].append(tm.decode + tm.detect)
-        lat["track"].append(tm.track)
-        lat["perception"].append(tm.total)
-        body, world = truths(gt, scan, perception.detector.max_range)
-        det.add(dets.objects, body)
-        trk.add(tracks.objects, world)
+        for perception, d, tr, la in zip(perceptions, det, trk, lat, strict=True):
+            c2 = time.process_time()
+            dets, tracks = perception.process(sweep, (gt.ego.x, gt.ego.y, gt.ego.yaw))
+            la["perception_cpu"].append(time.process_time() - c2)
+            tm = perception.timing
+            la["scan_cpu"].append(scan_cpu)
+            la["scan"].append(t1 - t0)
+            la["wire"].append(t2 - t1)
+            la["detect"].append(tm.decode + tm.detect)
+            la["track"].append(tm.track)
+            la["perception"].append(tm.total)
+            body, world = truths(gt, scan, perception.detector.max_range)
+            d.add(dets.objects, body)
+            tr.add(tracks.objects, world)
         sweeps += 1
     return sweeps
 
@@ -96,11 +103,29 @@ def _ms(values) -> dict:
 
 
 def evaluate(scenarios: Sequence[str], seed: int | None, seconds: float) -> dict:
-    det, trk = DetectionScore(), TrackingScore()
-    lat: dict[str, list[float]] = {
-        k: [] for k in ("scan", "scan_cpu", "wire", "detect", "track", "perception", "perception_cpu")
+    """The classical detector's report (see :func:`compare` for several detectors on the same sweeps)."""
+    return compare(scenarios, seed, seconds, ("classical",))["results"]["classical"]
+
+
+def compare(scenarios: Sequence[str], seed: int | None, seconds: float, kinds: Sequence[str]) -> dict:
+    """One report per detector kind ("classical", "learned"), every detector fed the same sweeps."""
+    from services.perception.detector import DetectorConfig
+
+    cfgs = [DetectorConfig(kind=k) for k in kinds]
+    det = [DetectionScore() for _ in kinds]
+    trk = [TrackingScore() for _ in kinds]
+    keys = ("scan", "scan_cpu", "wire", "detect", "track", "perception", "perception_cpu")
+    lat: list[dict[str, list[float]]] = [{k: [] for k in keys} for _ in kinds]
+    sweeps = {name: run_scenario(name, seed, seconds, det, trk, lat, cfgs) for name in scenarios}
+    return {
+        "scenarios": sweeps,
+        "results": {
+            k: _report(sweeps, c.name, d, t, la) for k, c, d, t, la in zip(kinds, cfgs, det, trk, lat, strict=True)
+        },
     }
-    sweeps = {name: run_scenario(name, seed, seconds, det, trk, lat) for name in scenarios}
+
+
+def _report(sweeps: dict, detector: str, det: DetectionScore, trk: TrackingScore, lat: dict) -> dict:
     detection = {}
     for kind in CLASSES:
         p, r = det.precision_recall(kind)
@@ -137,15 +162,49 @@ def evaluate(scenarios: Sequence[str], seed: int | None, seconds: float) -> dict
     }
     return {
         "scenarios": sweeps,
-        "detector": "classical",
+        "detector": detector,
         "detection": detection,
         "tracking": tracking,
         "latency": {k: _ms(v) for k, v in lat.items()},
     }
 
 
+def format_comparison(res: dict) -> str:
+    """Side by side: AP per class and range bin, MOTA, median latency of each detector."""
+    kinds = list(res["results"])
+    head = f"{'class':<11} {'range':<9} {'pos':>5} " + " ".join(f"{'AP ' + k:>15}" for k in kinds)
+    out = [
+        f"sweeps per scenario: {res['scenarios']}",
+        "",
+        "Detectors side by side (same sweeps)",
+        head,
+        "-" * len(head),
+    ]
+    first = res["results"][kinds[0]]["detection"]
+    for cls, d in first.items():
+        aps = " ".join(f"{res['results'][k]['detection'][cls]['ap']:>15.3f}" for k in kinds)
+        out.append(f"{cls:<11} {'all':<9} {d['positives']:>5} {aps}")
+        for b, v in d["bins"].items():
+            aps = " ".join(f"{res['results'][k]['detection'][cls]['bins'][b]['ap']:>15.3f}" for k in kinds)
+            out.append(f"{'':<11} {b:<9} {v['positives']:>5} {aps}")
+    for label, key, fmt in (("MOTA", "mota", ".3f"), ("id sw /100", "id_switches_per_100_frames", ".2f")):
+        vals = " ".join(f"{res['results'][k]['tracking'][key]:>15{fmt}}" for k in kinds)
+        out.append(f"{label:<27} {vals}")
+    for label, key in (("detect median ms", "detect"), ("percep. median ms", "perception")):
+        vals = " ".join(f"{res['results'][k]['latency'][key].get('median_ms', float('nan')):>15.1f}" for k in kinds)
+        out.append(f"{label:<27} {vals}")
+    out.append("(AP at BEV IoU 0.5 vehicles, 0.3 pedestrians; latency: wall time per sweep on this machine)")
+    for k in kinds:
+        out += ["", f"=== {k} ===", format_report(res["results"][k])]
+    return "\n".join(out)
+
+
 def format_report(res: dict) -> str:
-    out = [f"sweeps per scenario: {res['scenarios']}", "", "Detection (classical; body frame; positives: >= 3 returns)"]
+    out = [
+        f"sweeps per scenario: {res['scenarios']}",
+        "",
+        f"Detection ({res['detector']}; body frame; positives: >= 3 returns)",
+    ]
     head = f"{'class':<11} {'range':<9} {'pos':>5} {'AP':>6} {'P@IoU':>6} {'R@IoU':>6} {'P@ctr':>6} {'R@ctr':>6}"
     out += [head, "-" * len(head)]
     for kind, d in res["detection"].items():
@@ -186,7 +245,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--scenarios", nargs="+", default=list(DEFAULT_SCENARIOS))
     p.add_argument("--seed", type=int, default=None, help="seed of every scenario (default: its first)")
     p.add_argument("--seconds", type=float, default=20.0, help="sim seconds per scenario")
+    p.add_argument("--detector", choices=("both", "learned", "classical"), default="both", help="detector(s) to score")
     args = p.parse_args(argv)
-    res = evaluate(args.scenarios, args.seed, args.seconds)
-    print(json.dumps(res, indent=2) if args.json else format_report(res))
+    kinds = ("classical", "learned") if args.detector == "both" else (args.detector,)
+    res = compare(args.scenarios, args.seed, args.seconds, kinds)
+    if args.json:
+        print(json.dumps(res, indent=2))
+    elif len(kinds) == 1:
+        print(format_report(res["results"][kinds[0]]))
+    else:
+        print(format_comparison(res))
     return 0

@@ -18,6 +18,14 @@ def _pose_source(value: str) -> None:
         raise ValueError(f"one of {', '.join(POSE_SOURCES)}")
 
 
+DETECTORS = ("learned", "classical")
+
+
+def _detector(value: str) -> None:
+    if value not in DETECTORS:
+        raise ValueError(f"one of {', '.join(DETECTORS)}")
+
+
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class PerceptionConfig:
     """One session's perception service."""
@@ -42,6 +50,16 @@ class PerceptionConfig:
         default=0.5, metadata=about("wait this long for the pose of a sweep's instant, s", positive)
     )
     max_range: float = field(default=70.0, metadata=about("detection range from the ego, m", positive))
+    detector: str = field(
+        default="classical",
+        metadata=about(
+            "LiDAR detector: learned (PointPillars-style network, shipped weights) or classical (clustering + L-shape)",
+            validator(_detector),
+        ),
+    )
+    weights: str = field(
+        default="", metadata=about("learned detector weights (.npz + .json beside it; empty: the shipped ones)")
+    )
     confirm_hits: int = field(default=3, metadata=about("detections before a track is output", at_least(1)))
     max_misses: int = field(default=5, metadata=about("sweeps a confirmed track coasts without detection", at_least(0)))
     log_level: LogLevel = field(default="info", metadata=about("log level"))

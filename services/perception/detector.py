@@ -75,12 +75,38 @@ class DetectorConfig:
     max_floor: float = 0.9  # m: a cluster the next channel down would have hit above this "floats"
     angle_step_deg: float = 2.0
     closeness_d0: float = 0.02  # m
+    # Which detector :func:`detect` runs: "classical" (this module) or "learned"
+    # (services.perception.learned: PointPillars-style network; the settings above but max_range unused).
+    kind: str = "classical"
+    weights: str = ""  # learned: .npz path ("" = the shipped services/perception/learned/weights.npz)
+    threshold: float = 0.3  # learned: minimum heatmap score of a detection
+    threads: int = 1  # learned: torch CPU threads
 
     def validate(self) -> None:
         if self.max_range <= 0 or self.cell <= 0 or self.angle_step_deg <= 0 or self.min_points < 1:
             raise ValueError("detector: max_range, cell, angle_step_deg > 0 and min_points >= 1")
         if not 0 < self.ground_height < self.max_obstacle_z:
             raise ValueError("detector: need 0 < ground_height < max_obstacle_z")
+        if self.kind not in DETECTORS:
+            raise ValueError(f"detector: kind must be one of {', '.join(DETECTORS)}")
+        if self.kind == "learned":
+            learned(self)  # loads the weights now: a missing or corrupt file fails at start (WeightsError)
+
+    @property
+    def name(self) -> str:
+        """The detector's name in Detections.detector."""
+        return "classical" if self.kind == "classical" else "pillarnet"
+
+
+DETECTORS = ("classical", "learned")
+
+
+def learned(cfg: DetectorConfig):
+    """The (cached) learned detector of `cfg` (imports torch only when asked for)."""
+    from services.perception.learned import weights
+    from services.perception.learned.detector import cached
+
+    return cached(cfg.weights or str(weights.DEFAULT), cfg.threshold, cfg.threads)
 
 
 @dataclass
@@ -254,6 +280,8 @@ def detect(
     `vertical_resolution` is the angle between neighbouring channels, rad (default: 40 deg over 32 channels).
     """
     cfg = cfg or DetectorConfig()
+    if cfg.kind == "learned":
+        return learned(cfg).detect(points, mount, cfg.max_range)
     cl = cluster(points, mount, cfg)
     m = cl.cluster >= 0
     if not m.any():

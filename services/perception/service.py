@@ -17,6 +17,8 @@ import logging
 import threading
 import time
 
+import msgspec
+
 from paas import bus
 from paas.log import setup_logging
 from schemas import keys
@@ -44,8 +46,8 @@ class Worker:
 
     def __init__(self, config: PerceptionConfig) -> None:
         self.config = config
-        self.core = Perception(
-            DetectorConfig(max_range=config.max_range),
+        self.core = Perception(  # a learned detector's weights load here: missing or corrupt ones fail at start
+            DetectorConfig(max_range=config.max_range, kind=config.detector, weights=config.weights),
             TrackerConfig(confirm_hits=config.confirm_hits, max_misses=config.max_misses),
         )
         self.poses = PoseBuffer()
@@ -84,7 +86,8 @@ class Worker:
             self.stats["no_pose"] += 1
             return error_messages(sweep, "invalid_value", f"no ego pose at stamp {sweep.stamp_end:.3f} s")
         try:
-            return self.core.process(sweep, pose, pose_source=self.config.pose_source)  # type: ignore[arg-type]
+            dets, tracks = self.core.process(sweep, pose, pose_source=self.config.pose_source)  # type: ignore[arg-type]
+            return msgspec.structs.replace(dets, detector=self.core.detector.name), tracks
         except PointsError as exc:
             self.stats["bad_points"] += 1
             return error_messages(sweep, "invalid_value", f"points: {exc}")
@@ -97,11 +100,11 @@ class Worker:
 def main(config: PerceptionConfig) -> int:
     """Perceive for `config.session` until SIGTERM / SIGINT; the exit code."""
     setup_logging(config.log_level, service=SERVICE, instance=config.instance)
+    worker = Worker(config)  # before connecting: missing or corrupt detector weights fail here, with the path
     runtime = bus.ServiceRuntime(
         SERVICE, config.instance, connect=config.connect or None, connect_timeout=config.connect_timeout
     )
     with runtime as rt:
-        worker = Worker(config)
         det_out = rt.publisher(keys.session_detections(config.session), block=True)
         trk_out = rt.publisher(keys.session_tracks(config.session), block=True)
 

@@ -160,7 +160,7 @@ def test_render_png_and_mp4_of_the_recording(recording: Path, tmp_path: Path) ->
 class WsClient:
     """A minimal WebSocket client (RFC 6455, stdlib only), enough of Foxglove's protocol for a test."""
 
-    def __init__(self, port: int, timeout: float = 10.0) -> None:
+    def __init__(self, port: int, timeout: float = 30.0) -> None:
         self.sock = socket.create_connection(("127.0.0.1", port), timeout=timeout)
         key = base64.b64encode(os.urandom(16)).decode()
         self.sock.sendall(
@@ -219,7 +219,7 @@ def test_live_bridge_advertises_the_scene_channels_and_streams_them(
     port, sid = free_port(), f"live-{uuid.uuid4().hex[:6]}"
     services.start_service("foxglove", "fox-test", router.endpoint, "--port", str(port), "--session", sid)
     feeder = subprocess.Popen(
-        paas_command("replay", str(recording), "--rate", "2", "--session", sid, "--connect", router.endpoint),
+        paas_command("replay", str(recording), "--rate", "1", "--session", sid, "--connect", router.endpoint),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         cwd=REPO,
@@ -228,7 +228,7 @@ def test_live_bridge_advertises_the_scene_channels_and_streams_them(
         client = WsClient(port)
         assert client.status.startswith("HTTP/1.1 101"), client.status
         channels: dict[str, dict] = {}
-        deadline = time.monotonic() + 20.0
+        deadline = time.monotonic() + 40.0  # generous: a loaded 2-core machine starts processes slowly
         while time.monotonic() < deadline and not {"/actors", "/map", "/tf"} <= channels.keys():
             op, data = client.recv()
             if op == 1 and (doc := json.loads(data))["op"] == "advertise":
@@ -242,6 +242,7 @@ def test_live_bridge_advertises_the_scene_channels_and_streams_them(
         )
         got: Counter[str] = Counter()
         payloads: dict[str, bytes] = {}
+        deadline = time.monotonic() + 30.0
         while time.monotonic() < deadline and not (got["/actors"] >= 3 and got["/map"] >= 1):
             op, data = client.recv()
             if op == 2 and data[0] == 1:  # binary MessageData: op, subscription id, log time, payload

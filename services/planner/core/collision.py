@@ -9,16 +9,24 @@ sqrt(w^2/4 + (l/2n)^2). Pedestrians are one disk of radius hypot(l, w)/2.
 Collision (eq. 14): ||p_ego^i(t_k) - p_obs^j(t_k)|| < R_ego + R_obs (+ margin) for any i, j, k.
 The check is exact for the disk model and runs in three vectorised stages, each a sound
 over-approximation of the next, so no overlap is ever pruned:
-  1. per-track swept bounding box vs the union box of all candidates, then per step: the
-     track's position vs that step's union box of candidates;
-  2. every candidate at those (step, track) pairs: circles about the box centres that cover all disks;
-  3. where they touch, separating slabs along and across the obstacle's axis;
-  4. the n x m disk pairs (eq. 13) only where no slab separates them.
+  1. (track, step) pairs whose track position comes within reach of that step's union box of
+     all candidates (reach = the radius of a circle covering the ego's disks plus the track's);
+  2. every candidate at those pairs, as one (pairs, candidates) float32 array: separating slabs
+     along and across the obstacle's axis (every ego disk centre lies within a_e of the ego
+     centre along its heading, every obstacle disk centre on the obstacle's axis within a_o);
+     the float32 tests keep a 1 mm slack, so rounding cannot prune a touching pair;
+  3. the exact disk test (eq. 13) in float64 where no slab separates them: for each ego disk
+     only the nearest obstacle disk along the obstacle's axis matters (equal disks evenly spaced
+     on a line), so n_ego distances per pair instead of n_ego x n_obs.
+Every candidate is checked against every track at every step; the stages only decide sooner.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+FILTER_SLACK = 1e-3
+"""m: the float32 filter stages keep pairs up to this much farther than the exact threshold."""
 
 
 def disk_model(length, width, n: int = 3, *, pedestrian: bool = False):
@@ -35,12 +43,6 @@ def disk_model(length, width, n: int = 3, *, pedestrian: bool = False):
     return offsets, radius
 
 
-def _boxes(x: np.ndarray, y: np.ndarray, pad) -> np.ndarray:
-    """Swept axis-aligned boxes (rows, 4) = xmin, xmax, ymin, ymax of each row, padded."""
-    pad = np.asarray(pad, dtype=float)
-    return np.stack([x.min(axis=1) - pad, x.max(axis=1) + pad, y.min(axis=1) - pad, y.max(axis=1) + pad], axis=1)
-
-
 def check(
     ex: np.ndarray,
     ey: np.ndarray,
@@ -54,77 +56,99 @@ def check(
 ) -> np.ndarray:
     """Collision matrix (N candidates, M tracks) of ego trajectories (N, K) against tracks (M, K).
 
-    `ego_cos`/`ego_sin` (cos and sin of eyaw) may be passed when known. The circle stage works in
-    float32 about a local origin (sub-millimetre resolution over kilometres).
+    `ego_cos`/`ego_sin` (cos and sin of eyaw) may be passed when known (then eyaw is not used).
+    The filter stages work in float32 about a local origin (sub-millimetre resolution over
+    kilometres), the exact stage in float64.
     """
     N = ex.shape[0]
     M = tracks.count
     hit = np.zeros((N, M), dtype=bool)
     if N == 0 or M == 0:
         return hit
-    ego_bound = float(np.max(np.abs(ego_offsets)) + ego_radius)
-    reach = ego_bound + tracks.bound_radius + margin  # (M,)
-    # Stage 1: tracks whose swept box comes near the union box of all candidates.
-    allbox = np.array([ex.min(), ex.max(), ey.min(), ey.max()])
-    tbox = _boxes(tracks.x, tracks.y, reach)
-    near = (tbox[:, 0] <= allbox[1]) & (tbox[:, 1] >= allbox[0]) & (tbox[:, 2] <= allbox[3]) & (tbox[:, 3] >= allbox[2])
-    ms = np.flatnonzero(near)
-    if ms.size == 0:
-        return hit
-    # Stage 1b: (step, track) pairs whose track position comes near that step's union box of candidates.
     K = ex.shape[1]
-    lo_x, hi_x, lo_y, hi_y = ex.min(axis=0), ex.max(axis=0), ey.min(axis=0), ey.max(axis=0)  # (K,)
-    txm, tym, rm = tracks.x[ms], tracks.y[ms], reach[ms][:, None]  # (Mr, K)
-    pair = (txm + rm >= lo_x) & (txm - rm <= hi_x) & (tym + rm >= lo_y) & (tym - rm <= hi_y)
+    f32 = np.float32
+    ego_offsets = np.asarray(ego_offsets, dtype=float).ravel()
+    a_e = float(np.max(np.abs(ego_offsets)))
+    reach = a_e + ego_radius + tracks.bound_radius + margin  # (M,)
+    if ego_cos is None or ego_sin is None:
+        ego_cos, ego_sin = np.cos(eyaw), np.sin(eyaw)
+    # (K, N) float32 copies about a local origin: rows of a step gather contiguously.
+    ox, oy = float(ex[0, 0]), float(ey[0, 0])
+    exT = (ex.T - ox).astype(f32)
+    eyT = (ey.T - oy).astype(f32)
+    # Stage 1: (track, step) pairs within reach of the step's union box of candidates.
+    tx, ty = tracks.x - ox, tracks.y - oy  # (M, K)
+    rm = reach[:, None] + FILTER_SLACK
+    pair = (
+        (tx + rm >= exT.min(axis=1))
+        & (tx - rm <= exT.max(axis=1))
+        & (ty + rm >= eyT.min(axis=1))
+        & (ty - rm <= eyT.max(axis=1))
+    )
     pm, pk = np.nonzero(pair)
     if pm.size == 0:
         return hit
-    # Stage 2: bounding circles for every candidate at those (step, track) pairs, in float32.
-    ox, oy = float(ex[0, 0]), float(ey[0, 0])
-    ex32 = (ex[:, pk] - ox).astype(np.float32)  # (N, R)
-    ey32 = (ey[:, pk] - oy).astype(np.float32)
-    dx = ex32 - (txm[pm, pk] - ox).astype(np.float32)[None, :]
-    dy = ey32 - (tym[pm, pk] - oy).astype(np.float32)[None, :]
-    close = dx * dx + dy * dy < (reach[ms][pm] ** 2).astype(np.float32)[None, :]
-    q = np.flatnonzero(close)
+    # Stage 2: slabs in each pair's obstacle frame, (pairs, candidates) at once.
+    co = tracks.cos_yaw[pm, pk].astype(f32)[:, None]
+    so = tracks.sin_yaw[pm, pk].astype(f32)[:, None]
+    dx = exT[pk]
+    dx -= tx[pm, pk].astype(f32)[:, None]
+    dy = eyT[pk]
+    dy -= ty[pm, pk].astype(f32)[:, None]
+    ce = ego_cos.T.astype(f32)[pk]
+    se = ego_sin.T.astype(f32)[pk]
+    rsum = ego_radius + tracks.disk_radius[pm] + margin  # (R,)
+    lim = (rsum + FILTER_SLACK).astype(f32)[:, None]
+    a_o = (tracks.bound_radius - tracks.disk_radius)[pm].astype(f32)[:, None]
+    ae = f32(a_e)
+    # across the obstacle's axis: |w| - a_e |sin psi| < rsum
+    w = dy * co
+    w -= dx * so
+    np.abs(w, out=w)
+    sps = se * co
+    sps -= ce * so
+    np.abs(sps, out=sps)
+    sps *= ae
+    w -= sps
+    keep = w < lim
+    # along it: |u| - a_e |cos psi| - a_o < rsum
+    u = dx * co
+    u += dy * so
+    np.abs(u, out=u)
+    cps = ce * co
+    cps += se * so
+    np.abs(cps, out=cps)
+    cps *= ae
+    u -= cps
+    u -= a_o
+    keep &= u < lim
+    q = np.flatnonzero(keep)
     if q.size == 0:
         return hit
-    qn, r = np.divmod(q, pm.size)
-    qk = pk[r]
-    m_idx = ms[pm[r]]
+    # Stage 3: exact disk pairs (eq. 13) in float64, in the obstacle's frame.
+    r = q // N
+    qn = q - r * N
+    qk, qm = pk[r], pm[r]
     flat = qn * K + qk
-    tflat = m_idx * K + qk
-    # Stage 3: slabs in the obstacle's frame. Every ego disk centre lies within a_e of the ego
-    # centre along its heading, every obstacle disk centre on the obstacle's axis within a_o; if
-    # either axis separates those sets by more than the radii, no disk pair can touch.
-    exq, eyq = ex.ravel()[flat], ey.ravel()[flat]
-    if ego_cos is None or ego_sin is None:
-        yq = eyaw.ravel()[flat]
-        ceq, seq = np.cos(yq), np.sin(yq)
-    else:
-        ceq, seq = ego_cos.ravel()[flat], ego_sin.ravel()[flat]
-    oxq, oyq = tracks.x.ravel()[tflat], tracks.y.ravel()[tflat]
+    tflat = qm * K + qk
+    rx = ex.ravel()[flat] - tracks.x.ravel()[tflat]
+    ry = ey.ravel()[flat] - tracks.y.ravel()[tflat]
+    ce = ego_cos.ravel()[flat].astype(float)
+    se = ego_sin.ravel()[flat].astype(float)
     co, so = tracks.cos_yaw.ravel()[tflat], tracks.sin_yaw.ravel()[tflat]
-    rx, ry = exq - oxq, eyq - oyq
     u, w = rx * co + ry * so, -rx * so + ry * co
-    cpsi, spsi = ceq * co + seq * so, seq * co - ceq * so  # cos, sin of the relative heading
-    a_e = float(np.max(np.abs(ego_offsets)))
-    a_o = (tracks.bound_radius - tracks.disk_radius)[m_idx]
-    rsum = ego_radius + tracks.disk_radius[m_idx] + margin
-    sep = (np.abs(w) - a_e * np.abs(spsi) >= rsum) | (np.abs(u) - a_e * np.abs(cpsi) - a_o >= rsum)
-    keep = ~sep
-    if not np.any(keep):
-        return hit
-    qn, m_idx = qn[keep], m_idx[keep]
-    u, w, cpsi, spsi, rsum = u[keep], w[keep], cpsi[keep], spsi[keep], rsum[keep]
-    # Stage 4: exact disk pairs (eq. 13), in the obstacle's frame.
-    eu = u[:, None] + ego_offsets[None, :] * cpsi[:, None]  # (Q, De)
-    ew = w[:, None] + ego_offsets[None, :] * spsi[:, None]
-    off = tracks.disk_offsets[m_idx]  # (Q, Do), NaN-padded
-    du = eu[:, :, None] - off[:, None, :]
-    d2 = (du * du + (ew * ew)[:, :, None]).reshape(du.shape[0], -1)
-    with np.errstate(invalid="ignore"):
-        d2 = np.where(np.isnan(d2), np.inf, d2)
-    pair_hit = d2.min(axis=1) < rsum**2
-    hit[qn[pair_hit], m_idx[pair_hit]] = True
+    cpsi, spsi = ce * co + se * so, se * co - ce * so  # cos, sin of the relative heading
+    first, spacing, last = tracks.disk_first[qm], tracks.disk_spacing[qm], tracks.disk_last[qm]
+    offsets = tracks.disk_offsets.ravel()
+    base = qm * tracks.disk_offsets.shape[1]
+    best = np.full(q.size, np.inf)
+    for o in ego_offsets:
+        eu = u + o * cpsi
+        ew = w + o * spsi
+        j = np.clip(np.rint((eu - first) / spacing), 0.0, last).astype(np.intp)  # nearest obstacle disk
+        du = eu - offsets[base + j]
+        np.minimum(best, du * du + ew * ew, out=best)
+    rs = rsum[r]
+    pair_hit = best < rs * rs
+    hit[qn[pair_hit], qm[pair_hit]] = True
     return hit

@@ -131,8 +131,9 @@ def merging(lon: LonSet, st: Start, pv, fv, gap_pv, gap_fv, tau, v_target, horiz
 
 
 def _unique_pairs(a: np.ndarray, b: np.ndarray):
-    """Drop duplicate (a, b) pairs, keeping order."""
-    pairs = np.round(np.stack([a, b], axis=1), 9)
-    _, idx = np.unique(pairs, axis=0, return_index=True)
-    idx.sort()
+    """Drop duplicate (a, b) pairs (equal to 1e-9), keeping the first of each in order."""
+    first: dict = {}
+    for i, key in enumerate(zip(np.round(a, 9).tolist(), np.round(b, 9).tolist(), strict=True)):
+        first.setdefault(key, i)
+    idx = np.fromiter(first.values(), dtype=np.intp, count=len(first))
     return a[idx], b[idx]

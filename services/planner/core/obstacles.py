@@ -35,6 +35,9 @@ class Tracks:
     ids: list  # obstacle id per obstacle index
     cos_yaw: np.ndarray  # (M, K)
     sin_yaw: np.ndarray  # (M, K)
+    disk_first: np.ndarray  # (M,) offset of the first disk, m
+    disk_spacing: np.ndarray  # (M,) spacing of the (evenly spaced) disks, m (1 for a single disk)
+    disk_last: np.ndarray  # (M,) index of the last disk (n - 1), as float
 
     @property
     def count(self) -> int:
@@ -108,6 +111,9 @@ def build_tracks(obstacles: list[Obstacle], t_grid: np.ndarray, *, p_min: float,
             ids=[],
             cos_yaw=empty,
             sin_yaw=empty,
+            disk_first=np.zeros(0),
+            disk_spacing=np.ones(0),
+            disk_last=np.zeros(0),
         )
     lens_a, wids_a = np.asarray(lens), np.asarray(wids)
     kinds_a = np.asarray(kinds, dtype=object)
@@ -120,6 +126,8 @@ def build_tracks(obstacles: list[Obstacle], t_grid: np.ndarray, *, p_min: float,
         offsets[sel, : int(k)] = off
         radius[sel] = r
     bound = np.nanmax(np.abs(offsets), axis=1) + radius
+    spacing = offsets[:, 1] - offsets[:, 0] if offsets.shape[1] > 1 else np.ones(M)
+    spacing = np.where(n_disks > 1, spacing, 1.0)
     prob_a = np.asarray(prob)
     yaw_a = np.vstack(yaws)
     return Tracks(
@@ -138,4 +146,7 @@ def build_tracks(obstacles: list[Obstacle], t_grid: np.ndarray, *, p_min: float,
         disk_radius=radius,
         bound_radius=bound,
         ids=[ob.id for ob in obstacles],
+        disk_first=offsets[:, 0].copy(),
+        disk_spacing=spacing,
+        disk_last=(n_disks - 1).astype(float),
     )

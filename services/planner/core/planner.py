@@ -19,11 +19,12 @@ import numpy as np
 from schemas.planner import CandidateInfo, PlanReply, PlanRequest, PlanStats, Trajectory
 from services.planner.core import lattice
 from services.planner.core import polynomials as poly
+from services.planner.core.candidates import Candidates, combine
 from services.planner.core.collision import check as collision_check
 from services.planner.core.collision import disk_model
 from services.planner.core.obstacles import Tracks, build_tracks
 from services.planner.core.params import PlannerParams, StyleParams, style_params
-from services.planner.core.reference_line import STANDSTILL_SPEED, CartesianState, FrenetState, ReferenceLine
+from services.planner.core.reference_line import STANDSTILL_SPEED, CartesianState, LineCache
 
 REASON_ORDER = (
     "stop_point",
@@ -40,16 +41,21 @@ REASON_ORDER = (
 
 
 class Planner:
-    """Stateless lattice planner; one instance serves any number of requests."""
+    """Lattice planner; one instance serves any number of requests (from any thread).
 
-    def __init__(self, params: PlannerParams | None = None):
+    Its only state is a cache of reference lines (`line_cache` entries, 0 disables it): the line of
+    a reference path is built once and reused while requests carry the same path, bit for bit.
+    """
+
+    def __init__(self, params: PlannerParams | None = None, *, line_cache: int = 8):
         self.params = params or PlannerParams()
+        self.lines = LineCache(line_cache)
 
     # ------------------------------------------------------------------ entry
     def plan(self, req: PlanRequest, received: float | None = None) -> PlanReply:
         """Plan for a validated request. `received` is the perf_counter time of receipt."""
         t_start = received if received is not None else time.perf_counter()
-        ctx = _Context(req, self.params, style_params(req.style))
+        ctx = _Context(req, self.params, style_params(req.style), self.lines)
         reply = ctx.run()
         reply.stats.compute_ms = (time.perf_counter() - t_start) * 1e3
         reply.stats.deadline_ms = req.options.deadline_ms
@@ -60,7 +66,7 @@ class Planner:
 class _Context:
     """Working state of one planning cycle."""
 
-    def __init__(self, req: PlanRequest, p: PlannerParams, sp: StyleParams):
+    def __init__(self, req: PlanRequest, p: PlannerParams, sp: StyleParams, lines: LineCache):
         self._t_mark = time.perf_counter()
         self.req, self.p, self.sp = req, p, sp
         o = req.options
@@ -69,7 +75,7 @@ class _Context:
         self.t = o.dt * np.arange(self.K)
         self.horizons = sorted({min(max(T, o.dt), (self.K - 1) * o.dt) for T in o.horizons})
         ext = max(60.0, p.v_max * o.horizon * 1.2)
-        self.ref = ReferenceLine(req.reference_path.x, req.reference_path.y, extension=ext)
+        self.ref = lines.get(req.reference_path.x, req.reference_path.y, extension=ext)
         self.ego_len, self.ego_wid = req.ego.length, req.ego.width
         self.ego_offsets, self.ego_radius = disk_model(self.ego_len, self.ego_wid, p.disks)
         self.stats = PlanStats()
@@ -354,13 +360,9 @@ class _Context:
         cand_lon = np.repeat(np.arange(counts.size), counts)
         cand_d = np.concatenate(lon.lateral) if lon.lateral else np.zeros(0)
         N = cand_lon.size
-        modes = np.asarray(lon.mode, dtype=object)
-        cand_mode = modes[cand_lon]
         T = lon.T[cand_lon]
         self.stats.candidates = N
-        self.stats.per_mode = (
-            {m: int(c) for m, c in zip(*np.unique(cand_mode, return_counts=True), strict=True)} if N else {}
-        )
+        self.stats.per_mode = _per_mode(lon.mode, counts)
         if N == 0:
             return self._fallback()
         # Longitudinal and lateral profiles, once per distinct polynomial.
@@ -382,7 +384,9 @@ class _Context:
         for k, ms in r.pop("_stage_ms").items():
             self.stats.stage_ms[k] = self.stats.stage_ms.get(k, 0.0) + ms
         rej = r["rej"]
-        s, x, y, yaw, v, a, kappa = (r[k] for k in ("s", "x", "y", "yaw", "v", "a", "kappa"))
+        cands: Candidates = r["cands"]
+        s_lon = r["s_lon"]
+        x, y, v, a, kappa = cands.x, cands.y, cands.v, cands.a, cands.kappa
         hits = r["hits"]
         if self.low_speed:
             J_d = r["J_d"]
@@ -402,7 +406,7 @@ class _Context:
         c_off = sp.k_d * (cand_d - d_goal) ** 2
         c_dist = np.where(vk, 0.0, sp.k_s * dev)
         c_speed = np.where(vk, sp.k_v * dev, 0.0)
-        mean_speed = (s[:, -1] - s[:, 0]) / t[-1]
+        mean_speed = ((s_lon[:, -1] - s_lon[:, 0]) / t[-1])[cand_lon]
         c_prog = np.where(vk, 0.0, sp.k_p * np.maximum(v_target - mean_speed, 0.0) ** 2)
         C_d = c_lat_jerk + c_time + c_off
         C_lon = c_lon_jerk + c_time + c_dist + c_speed + c_prog
@@ -411,22 +415,20 @@ class _Context:
         # Stats.
         self.stats.feasible = int(np.count_nonzero(feasible))
         self.stats.collision_free = int(np.count_nonzero(valid))
-        rejected = {r: int(np.count_nonzero(m)) for r, m in rej.items() if np.any(m)}
-        if tr.count:
-            for oi in np.unique(tr.obstacle[tr.hard]):
-                cnt = int(np.count_nonzero(hits[:, tr.hard & (tr.obstacle == oi)].any(axis=1)))
-                if cnt:
-                    rejected[f"collision:{tr.ids[int(oi)]}"] = cnt
+        rejected = {r: c for r, c in ((r, int(np.count_nonzero(m))) for r, m in rej.items()) if c}
+        rejected.update(self._collisions_per_obstacle(hits))
         self.stats.rejected = rejected
         candidates = None
         if req.options.return_candidates:
-            candidates = self._candidate_infos(cand_mode, T, cand_d, x, y, v, total, valid, rej)
+            modes = np.asarray(lon.mode, dtype=object)[cand_lon]
+            candidates = self._candidate_infos(modes, T, cand_d, x, y, v, total, valid, rej)
         if not np.any(valid):
             reply = self._fallback()
             reply.candidates = candidates
             return reply
         i = int(np.flatnonzero(valid)[np.argmin(total[valid])])
-        traj = self._trajectory(x[i], y[i], yaw[i], v[i], a[i], kappa[i])
+        yaw_i = self._fill_standstill_yaw(cands.heading([i]), v[[i]])[0]
+        traj = self._trajectory(x[i], y[i], yaw_i, v[i], a[i], kappa[i])
         cost = {
             "total": float(total[i]),
             "lateral": float(C_d[i]),
@@ -445,12 +447,23 @@ class _Context:
             request_id=req.request_id,
             stamp=req.stamp,
             status="ok",
-            mode=str(cand_mode[i]),
+            mode=str(lon.mode[int(cand_lon[i])]),
             trajectory=traj,
             cost=cost,
             stats=self.stats,
             candidates=candidates,
         )
+
+    def _collisions_per_obstacle(self, hits) -> dict:
+        """{"collision:<id>": candidates hitting any hard hypothesis of that obstacle} (tracks are grouped by
+        obstacle, in obstacle order)."""
+        tr = self.tracks
+        if not tr.count or not np.any(tr.hard):
+            return {}
+        owner = tr.obstacle[tr.hard]
+        starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+        per_obstacle = np.logical_or.reduceat(hits[:, tr.hard], starts, axis=1).sum(axis=0)
+        return {f"collision:{tr.ids[int(owner[j])]}": int(c) for j, c in zip(starts, per_obstacle, strict=True) if c}
 
     def _trajectory(self, x, y, yaw, v, a, kappa) -> Trajectory:
         """One candidate's rows as a wire trajectory in the map frame; t = 0 is exactly the start state."""
@@ -477,30 +490,32 @@ class _Context:
         """Trajectories, constraint masks and collisions of every candidate, step and obstacle at once.
 
         The (candidates, steps) arrays are float32 with x, y relative to the start position (about
-        1e-5 m resolution within a few hundred metres): half the memory traffic of float64.
+        1e-5 m resolution within a few hundred metres): half the memory traffic of float64. Terms of
+        the longitudinal (lateral) profile alone are evaluated once per profile (candidates.py).
         """
         p, sp = self.p, self.sp
         t0 = time.perf_counter()
         f32 = np.float32
-        s, sd, sdd, sddd = (q.astype(f32)[cand_lon] for q in lon_eval)
+        s_l, sd_l, sdd_l, sddd_l = (q.astype(f32) for q in lon_eval)  # (P, K)
         out = {}
         if lat is None:
-            d, dd, ddd, dddd, out["J_d"] = self._lateral_low_speed(cand_d, s, sd, sdd, sddd, T)
+            s, sd, sdd, sddd = (q[cand_lon] for q in (s_l, sd_l, sdd_l, sddd_l))
+            d_q, dd_q, ddd_q, dddd_q, out["J_d"] = self._lateral_low_speed(cand_d, s, sd, sdd, sddd, T)
+            cand_lat = np.arange(cand_lon.size)
         else:
-            pd, pv_, pa, pj, inv = lat
-            d, dd, ddd, dddd = (q.astype(f32)[inv] for q in (pd, pv_, pa, pj))
-        ref_pts = self.ref_local.sample_frame(s)
-        cart = self.ref.to_cartesian(FrenetState(s=s, s_dot=sd, s_ddot=sdd, d=d, d_dot=dd, d_ddot=ddd), ref=ref_pts)
-        x, y, v, a, kappa = cart.x, cart.y, cart.v, cart.a, cart.kappa
-        yaw = self._fill_standstill_yaw(cart.yaw, v)
+            pd, pv_, pa, pj, cand_lat = lat
+            d_q, dd_q, ddd_q, dddd_q = (q.astype(f32) for q in (pd, pv_, pa, pj))  # (Q, K)
+        frame = self.ref_local.sample_frame(s_l)
+        cands = combine(frame, sd_l, sdd_l, d_q, dd_q, ddd_q, cand_lon, cand_lat)
+        x, y, v, a, kappa = cands.x, cands.y, cands.v, cands.a, cands.kappa
         t1 = time.perf_counter()
         n = cand_lon.size
         rej = {}
-        rej["lon_jerk"] = np.any(np.abs(sddd) > sp.j_max + 1e-9, axis=1)
-        rej["lat_jerk"] = np.any(np.abs(dddd) > sp.j_max + 1e-9, axis=1)
+        rej["lon_jerk"] = np.any(np.abs(sddd_l) > sp.j_max + 1e-9, axis=1)[cand_lon]
+        rej["lat_jerk"] = np.any(np.abs(dddd_q) > sp.j_max + 1e-9, axis=1)[cand_lat]
         a_lim = max(sp.a_max, abs(float(self.start_cart.a)) + 1e-6)
         rej["accel"] = np.any(np.abs(a) > a_lim, axis=1)
-        rej["reversing"] = np.any(sd < -0.01, axis=1)
+        rej["reversing"] = np.any(sd_l < -0.01, axis=1)[cand_lon]
         rej["speed"] = np.any(v > p.v_max + 1e-6, axis=1)
         moving = v > 0.05
         k0 = abs(float(self.start_cart.kappa))
@@ -508,27 +523,31 @@ class _Context:
         lat_acc = v * v * np.abs(kappa)
         lat0 = float(self.start_cart.v) ** 2 * k0
         rej["lat_accel"] = np.any(moving & (lat_acc > max(sp.a_lat_max, lat0 + 1e-6)), axis=1)
-        rej["off_road"] = self._off_road(s, d, cart.cos_rel, cart.sin_rel)
+        rej["off_road"] = self._off_road(s_l, cand_lon, cands.d, cands.cos_rel, cands.sin_rel)
         if stop_s is not None:
-            rej["stop_point"] = np.any(s + 0.5 * self.ego_len > stop_s + 0.05, axis=1)
+            rej["stop_point"] = np.any(s_l + 0.5 * self.ego_len > stop_s + 0.05, axis=1)[cand_lon]
         else:
             rej["stop_point"] = np.zeros(n, dtype=bool)
-        rej["lead_gap"] = self._lead_gap(s, d, sd)
+        rej["lead_gap"] = self._lead_gap(s_l, sd_l, cand_lon, d_q, cand_lat)
         t2 = time.perf_counter()
-        _, _, _, cos_h, sin_h, _, _ = ref_pts
-        moving_xy = v > STANDSTILL_SPEED
-        ego_cos = cos_h * cart.cos_rel - sin_h * cart.sin_rel
-        ego_sin = sin_h * cart.cos_rel + cos_h * cart.sin_rel
-        if not np.all(moving_xy):
-            still = ~moving_xy
-            ego_cos[still], ego_sin[still] = np.cos(yaw[still]), np.sin(yaw[still])
+        cos_h, sin_h = cands.cos_h, cands.sin_h
+        ego_cos = cos_h * cands.cos_rel - sin_h * cands.sin_rel
+        ego_sin = sin_h * cands.cos_rel + cos_h * cands.sin_rel
+        still = v <= STANDSTILL_SPEED
+        rows = np.flatnonzero(still.any(axis=1))
+        if rows.size:
+            # At standstill the heading is the last heading of motion, not the direction of motion.
+            yaw = self._fill_standstill_yaw(cands.heading(rows), v[rows])
+            ec, es, m = ego_cos[rows], ego_sin[rows], still[rows]
+            ec[m], es[m] = np.cos(yaw[m]), np.sin(yaw[m])
+            ego_cos[rows], ego_sin[rows] = ec, es
         hits = collision_check(
-            x, y, yaw, self.ego_offsets, self.ego_radius, self.tracks_local, p.collision_margin, ego_cos, ego_sin
+            x, y, None, self.ego_offsets, self.ego_radius, self.tracks_local, p.collision_margin, ego_cos, ego_sin
         )
         tr = self.tracks
         rej["collision"] = hits[:, tr.hard].any(axis=1) if tr.count else np.zeros(n, dtype=bool)
         t3 = time.perf_counter()
-        out.update(s=s, x=x, y=y, yaw=yaw, v=v, a=a, kappa=kappa, hits=hits, rej=rej)
+        out.update(cands=cands, s_lon=s_l, hits=hits, rej=rej)
         out["_stage_ms"] = {
             "trajectories": (t1 - t0) * 1e3,
             "constraints": (t2 - t1) * 1e3,
@@ -566,10 +585,12 @@ class _Context:
         idx = np.maximum.accumulate(idx, axis=1)
         return np.take_along_axis(yaw, idx, axis=1)
 
-    def _off_road(self, s, d, cos_rel, sin_rel):
+    def _off_road(self, s_lon, cand_lon, d, cos_rel, sin_rel):
         """Any vehicle edge outside the road bounds (and not already so at t = 0)."""
         road = self.req.road
         ext = np.abs(0.5 * self.ego_len * sin_rel) + np.abs(0.5 * self.ego_wid * cos_rel)
+        per_point = isinstance(road.left, list) or isinstance(road.right, list)
+        s = s_lon[cand_lon] if per_point else None
         left = road.left if not isinstance(road.left, list) else self.ref.interpolate_per_point(road.left, s)
         right = road.right if not isinstance(road.right, list) else self.ref.interpolate_per_point(road.right, s)
         over_l = d + ext - left
@@ -578,14 +599,19 @@ class _Context:
         tol_r = np.maximum(over_r[:, :1], 0.0) + 1e-3
         return np.any((over_l > tol_l) | (over_r > tol_r), axis=1)
 
-    def _lead_gap(self, s, d, sd):
+    def _lead_gap(self, s_lon, sd_lon, cand_lon, d_lat, cand_lat):
         """Bumper gap to any same-direction obstacle ahead in the candidate's corridor >= D0 + tau s'.
 
         The rule binds candidates that end the horizon still in the obstacle's corridor (those that
         follow it); candidates that leave the corridor to pass are left to the collision check. The
         gap may dip at most `gap_tolerance` below the rule (or below its initial value, after a cut-in).
+
+        The gap terms depend on the longitudinal profile alone (s_lon, sd_lon: (P, K)) and the
+        corridor terms on the lateral one alone (d_lat: (Q, K)); both are evaluated per profile, as
+        bit masks over the steps, and combined per candidate by a bitwise AND.
         """
-        tr, sp, N = self.tracks, self.sp, s.shape[0]
+        tr, sp = self.tracks, self.sp
+        N = cand_lon.size
         out = np.zeros(N, dtype=bool)
         if tr.count == 0:
             return out
@@ -597,15 +623,18 @@ class _Context:
         f32 = np.float32
         so, do = self.track_s[m], self.track_d[m]  # (L, K)
         half = (0.5 * (self.ego_wid + tr.width[m]) + self.p.corridor_margin).astype(f32)[:, None, None]
-        front = (s + 0.5 * self.ego_len).astype(f32)
-        need = (sp.D0 + sp.tau * sd).astype(f32)
-        gap = (so - 0.5 * tr.length[m][:, None]).astype(f32)[:, None, :] - front[None]  # (L, N, K)
+        front = (s_lon + 0.5 * self.ego_len).astype(f32)  # (P, K)
+        need = (sp.D0 + sp.tau * sd_lon).astype(f32)
+        gap = (so - 0.5 * tr.length[m][:, None]).astype(f32)[:, None, :] - front[None]  # (L, P, K)
         limit = np.minimum(need[None], gap[:, :1, :1]) - f32(self.p.gap_tolerance)
-        beside = np.abs(d.astype(f32)[None] - do.astype(f32)[:, None, :]) < half
         behind = gap > (-0.5 * tr.length[m]).astype(f32)[:, None, None]
-        stays = beside[:, :, -1:]  # still in the lead's corridor at the horizon: following, not passing
-        out = (beside & behind & stays & (gap < limit)).any(axis=2).any(axis=0)
-        return out
+        too_close = behind & (gap < limit)  # (L, P, K)
+        beside = np.abs(d_lat[None] - do.astype(f32)[:, None, :]) < half  # (L, Q, K)
+        stays = beside[:, :, -1]  # still in the lead's corridor at the horizon: following, not passing
+        lon_bits, lat_bits = _step_bits(too_close), _step_bits(beside)
+        both = lon_bits[:, cand_lon] & lat_bits[:, cand_lat]  # (L, N, words)
+        common = both.any(axis=2) if both.ndim == 3 else both != 0
+        return (common & stays[:, cand_lat]).any(axis=0)
 
     def _candidate_infos(self, cand_mode, T, cand_d, x, y, v, total, valid, rej):
         reasons = np.full(total.size, None, dtype=object)
@@ -667,6 +696,24 @@ class _Context:
             cost={},
             stats=self.stats,
         )
+
+
+def _per_mode(lon_modes: list, counts: np.ndarray) -> dict[str, int]:
+    """Candidates per mode (sorted by name), from each longitudinal profile's mode and candidate count."""
+    out: dict[str, int] = {}
+    for mode, c in zip(lon_modes, counts.tolist(), strict=True):
+        out[mode] = out.get(mode, 0) + c
+    return {m: out[m] for m in sorted(out) if out[m]}
+
+
+def _step_bits(mask: np.ndarray) -> np.ndarray:
+    """A boolean (..., K) array as bit masks over K: (...) uint64 words when K <= 64, else (..., ceil(K / 8)) bytes."""
+    packed = np.packbits(mask, axis=-1)
+    if packed.shape[-1] > 8:
+        return packed
+    pad = np.zeros(packed.shape[:-1] + (8,), dtype=np.uint8)
+    pad[..., : packed.shape[-1]] = packed
+    return pad.view(np.uint64)[..., 0]
 
 
 def _eval_per_row(c: np.ndarray, S: np.ndarray, sigma: np.ndarray):

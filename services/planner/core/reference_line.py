@@ -15,6 +15,9 @@ k_s = dk/ds. Beyond both ends the line is extended straight along its end headin
 
 from __future__ import annotations
 
+import math
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -70,32 +73,60 @@ class NaturalCubic:
     = 6 (dy_i / h_i - dy_{i-1} / h_{i-1}); each interval is then a cubic in t = u - u_i.
     """
 
-    def __init__(self, u: np.ndarray, y: np.ndarray):
-        h = np.diff(u)
-        n = u.size
-        m = np.zeros(n)
-        if n > 2:
-            slope = np.diff(y) / h
-            ab = np.zeros((3, n - 2))
-            ab[0, 1:] = h[1:-1]
-            ab[1] = 2.0 * (h[:-1] + h[1:])
-            ab[2, :-1] = h[1:-1]
-            m[1:-1] = solve_banded((1, 1), ab, 6.0 * np.diff(slope))
+    def __init__(self, u: np.ndarray, y: np.ndarray, m: np.ndarray | None = None):
         self.knots = u
+        if m is None:
+            m = natural_moments(u, y[:, None])[:, 0]
+        h = np.diff(u)
         self.c0 = y[:-1]
         self.c1 = np.diff(y) / h - h * (2.0 * m[:-1] + m[1:]) / 6.0
         self.c2 = 0.5 * m[:-1]
         self.c3 = np.diff(m) / (6.0 * h)
 
-    def derivatives(self, u):
-        """Value and first three derivatives at u (clamped to the knot range's end intervals)."""
+    def interval(self, u):
+        """Index of the knot interval of u and the local parameter t = u - u_i."""
         i = np.clip(np.searchsorted(self.knots, u, side="right") - 1, 0, self.c0.size - 1)
-        t = u - self.knots[i]
+        return i, u - self.knots[i]
+
+    def derivatives(self, u, at=None):
+        """Value and first three derivatives at u (clamped to the knot range's end intervals).
+
+        `at` = interval(u) when already known (splines sharing the knots share it).
+        """
+        i, t = self.interval(u) if at is None else at
         c0, c1, c2, c3 = self.c0[i], self.c1[i], self.c2[i], self.c3[i]
         f = c0 + t * (c1 + t * (c2 + t * c3))
         f1 = c1 + t * (2.0 * c2 + 3.0 * c3 * t)
         f2 = 2.0 * c2 + 6.0 * c3 * t
         return f, f1, f2, 6.0 * c3 + 0.0 * t
+
+    def first_derivative(self, u, at=None):
+        """dy/du at u (as `derivatives(u)[1]`, without the other terms)."""
+        i, t = self.interval(u) if at is None else at
+        c1, c2, c3 = self.c1[i], self.c2[i], self.c3[i]
+        return c1 + t * (2.0 * c2 + 3.0 * c3 * t)
+
+
+def natural_moments(u: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Second derivatives (n, c) of natural cubic splines through the columns of y (n, c), one banded solve."""
+    h = np.diff(u)
+    n = u.size
+    m = np.zeros(y.shape)
+    if n > 2:
+        slope = np.diff(y, axis=0) / h[:, None]
+        ab = np.zeros((3, n - 2))
+        ab[0, 1:] = h[1:-1]
+        ab[1] = 2.0 * (h[:-1] + h[1:])
+        ab[2, :-1] = h[1:-1]
+        m[1:-1] = solve_banded((1, 1), ab, 6.0 * np.diff(slope, axis=0))
+    return m
+
+
+def _unwrap(h: np.ndarray) -> np.ndarray:
+    """np.unwrap, without its work where no step reaches pi (the dense table of a smooth line)."""
+    if h.size < 2 or np.max(np.abs(np.diff(h))) < np.pi:
+        return h
+    return np.unwrap(h)
 
 
 @dataclass(frozen=True)
@@ -124,12 +155,20 @@ class TableView:
         slopes = tuple(np.append(np.diff(c), c.dtype.type(0)) for c in cols)
         return TableView(cols, slopes, dtype(line.table_s[0]), dtype(1.0 / line.step), line.table_s.size - 2)
 
-    def sample_frame(self, s):
-        """x, y, heading, cos, sin, kappa, dkappa at arc lengths s (any shape), in this view's dtype."""
+    def shifted(self, line: ReferenceLine, origin_x: float, origin_y: float) -> TableView:
+        """This view with x, y relative to another origin (the other columns are shared, not copied)."""
+        dtype = self.cols[0].dtype
+        xy = tuple(np.asarray(c - o, dtype=dtype) for c, o in ((line.table_x, origin_x), (line.table_y, origin_y)))
+        xy_slopes = tuple(np.append(np.diff(c), c.dtype.type(0)) for c in xy)
+        return TableView(xy + self.cols[2:], xy_slopes + self.slopes[2:], self.s0, self.inv_step, self.n_last)
+
+    def sample_frame(self, s, columns=(0, 1, 2, 3, 4, 5, 6)):
+        """x, y, heading, cos, sin, kappa, dkappa at arc lengths s (any shape), in this view's dtype
+        (or only the `columns` asked for, in that order)."""
         f = (s - self.s0) * self.inv_step
         i = np.clip(f.astype(np.intp), 0, self.n_last)
         w = f - i.astype(f.dtype)
-        return tuple(np.take(c, i) + w * np.take(dc, i) for c, dc in zip(self.cols, self.slopes, strict=True))
+        return tuple(np.take(self.cols[c], i) + w * np.take(self.slopes[c], i) for c in columns)
 
 
 class ReferenceLine:
@@ -151,12 +190,14 @@ class ReferenceLine:
                 f"reference_path: points {bad[0]} and {bad[0] + 1} coincide (spacing < {min_spacing} m)"
             )
         u = np.concatenate([[0.0], np.cumsum(seg)])
-        sx, sy = NaturalCubic(u, x), NaturalCubic(u, y)
+        m = natural_moments(u, np.stack([x, y], axis=1))  # x and y share the knots: one solve
+        sx, sy = NaturalCubic(u, x, m[:, 0]), NaturalCubic(u, y, m[:, 1])
         # Arc length of the spline by dense trapezoidal integration of |r'(u)|; s <-> u by
         # interpolation of that table (u is within 1e-3 of s, so the map is smooth and near identity).
         n_fine = max(int(u[-1] / 0.05) + 2, 16)
         uf = np.linspace(0.0, u[-1], n_fine)
-        speed = np.hypot(sx.derivatives(uf)[1], sy.derivatives(uf)[1])
+        at = sx.interval(uf)
+        speed = np.hypot(sx.first_derivative(uf, at), sy.first_derivative(uf, at))
         sf = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(uf))])
         self.length = float(sf[-1])
         self.input_s = np.interp(u, uf, sf)
@@ -164,6 +205,7 @@ class ReferenceLine:
         self._x, self._y, self._sf, self._uf = sx, sy, sf, uf
         self.step = float(step)
         self.extension = float(extension)
+        self._views: dict = {}
         self._tabulate()
 
     # ----------------------------------------------------------------- exact spline
@@ -175,8 +217,9 @@ class ReferenceLine:
         """
         s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
         u = np.interp(s, self._sf, self._uf)
-        x, dx, ddx, dddx = self._x.derivatives(u)
-        y, dy, ddy, dddy = self._y.derivatives(u)
+        at = self._x.interval(u)
+        x, dx, ddx, dddx = self._x.derivatives(u, at)
+        y, dy, ddy, dddy = self._y.derivatives(u, at)
         q = dx * dx + dy * dy
         num = dx * ddy - dy * ddx
         kappa = num / q**1.5
@@ -194,7 +237,7 @@ class ReferenceLine:
         s_pre = -self.step * np.arange(n_ext, 0, -1)
         s_post = self.length + self.step * np.arange(1, n_ext + 1)
         x, y, h, k, dk = self._spline_eval(s_in)
-        h = np.unwrap(h)
+        h = _unwrap(h)
         h0, h1 = h[0], h[-1]
         xs = np.concatenate([x[0] + s_pre * np.cos(h0), x, x[-1] + (s_post - self.length) * np.cos(h1)])
         ys = np.concatenate([y[0] + s_pre * np.sin(h0), y, y[-1] + (s_post - self.length) * np.sin(h1)])
@@ -222,8 +265,81 @@ class ReferenceLine:
         return self._table.sample_frame(np.asarray(s, dtype=float))
 
     def view(self, origin_x: float, origin_y: float, dtype=np.float32) -> TableView:
-        """The table in another dtype with x, y relative to an origin (float32 hot paths keep mm precision)."""
-        return TableView.of(self, origin_x, origin_y, dtype)
+        """The table in another dtype with x, y relative to an origin (float32 hot paths keep mm precision).
+
+        The origin-independent columns are converted once per line and dtype and then shared.
+        """
+        key = np.dtype(dtype)
+        base = self._views.get(key)
+        if base is None:
+            # The columns of the float64 table, converted (the same numbers as converting each one).
+            cols = tuple(np.asarray(c, dtype=dtype) for c in self._table.cols)
+            slopes = tuple(np.append(np.diff(c), c.dtype.type(0)) for c in cols)
+            base = TableView(cols, slopes, key.type(self.table_s[0]), key.type(1.0 / self.step), self.table_s.size - 2)
+            self._views[key] = base
+        return base.shifted(self, origin_x, origin_y)
+
+    def _exact_point(self, s: float):
+        """`exact` for one arc length, in Python floats (a single point pays no per-array overhead)."""
+        L = self.length
+        if s < 0.0 or s > L:
+            x0, y0, h0 = self._end_pose(s > L)
+            ds = s if s < 0.0 else s - L
+            return x0 + ds * math.cos(h0), y0 + ds * math.sin(h0), h0, 0.0, 0.0
+        sf, uf = self._sf, self._uf
+        j = min(max(int(np.searchsorted(sf, s, side="right")) - 1, 0), sf.size - 2)
+        if s == sf[-1]:
+            u = float(uf[-1])
+        else:
+            u = float((uf[j + 1] - uf[j]) / (sf[j + 1] - sf[j]) * (s - sf[j]) + uf[j])
+        kn = self._x.knots
+        i = min(max(int(np.searchsorted(kn, u, side="right")) - 1, 0), self._x.c0.size - 1)
+        t = u - float(kn[i])
+        out = []
+        for sp in (self._x, self._y):
+            c0, c1, c2, c3 = float(sp.c0[i]), float(sp.c1[i]), float(sp.c2[i]), float(sp.c3[i])
+            out.append(
+                (c0 + t * (c1 + t * (c2 + t * c3)), c1 + t * (2.0 * c2 + 3.0 * c3 * t), 2.0 * c2 + 6.0 * c3 * t, 6.0 * c3)
+            )
+        (x, dx, ddx, dddx), (y, dy, ddy, dddy) = out
+        q = dx * dx + dy * dy
+        num = dx * ddy - dy * ddx
+        kappa = num / q**1.5
+        dnum = dx * dddy - dy * dddx
+        dq = 2.0 * (dx * ddx + dy * ddy)
+        dkappa = (dnum * q - 1.5 * num * dq) / q**2.5 / math.sqrt(q)
+        return x, y, math.atan2(dy, dx), kappa, dkappa
+
+    def _end_pose(self, at_end: bool):
+        """x, y, heading of the spline at s = 0 or s = length (cached)."""
+        key = "_pose_end" if at_end else "_pose_start"
+        pose = self.__dict__.get(key)
+        if pose is None:
+            x, y, h, _, _ = self._spline_eval(self.length if at_end else 0.0)
+            pose = self.__dict__[key] = (float(x), float(y), float(h))
+        return pose
+
+    def _project_point(self, px: float, py: float, cs, cx, cy):
+        """`project` of one point against the exact line, in Python floats."""
+        s = float(cs[int(np.argmin((px - cx) ** 2 + (py - cy) ** 2))])
+        L = self.length
+        for _ in range(10):
+            rx, ry, h, k, _ = self._exact_point(s)
+            c, sn = math.cos(h), math.sin(h)
+            ex, ey = px - rx, py - ry
+            along = ex * c + ey * sn
+            lat = -ex * sn + ey * c
+            denom = 1.0 - k * lat
+            if abs(denom) < 0.05:
+                denom = math.copysign(0.05, denom + 1e-12)
+            ds = along / denom
+            if 0.0 < s < L:
+                ds = min(max(ds, -2.0), 2.0)
+            s = s + ds
+            if abs(ds) < 1e-12:
+                break
+        rx, ry, h, _, _ = self._exact_point(s)
+        return s, -(px - rx) * math.sin(h) + (py - ry) * math.cos(h)
 
     def exact(self, s):
         """Reference point from the spline itself (inside) or the straight extensions (outside)."""
@@ -245,8 +361,7 @@ class ReferenceLine:
         if exact:
             x, y, h, k, _ = self.exact(s)
             return x, y, np.cos(h), np.sin(h), k
-        x, y, _, c, sn, k, _ = self.sample_frame(s)
-        return x, y, c, sn, k
+        return self._table.sample_frame(np.asarray(s, dtype=float), (0, 1, 3, 4, 5))
 
     # ----------------------------------------------------------------- projection
     def project(self, x, y, *, exact: bool = True, s_hint=None, window: float | None = None):
@@ -266,12 +381,21 @@ class ReferenceLine:
             ts, tx, ty = ts[lo:hi], tx[lo:hi], ty[lo:hi]
         stride = max(1, round(2.0 / self.step))
         cs, cx, cy = ts[::stride], tx[::stride], ty[::stride]
+        if exact and px.size == 1:
+            s1, d1 = self._project_point(float(px[0]), float(py[0]), cs, cx, cy)
+            return np.array([s1]), np.array([d1])
         s = np.empty(px.size)
+        # argmin_j |p - c_j|^2 = argmin_j (|c_j|^2 - 2 p . c_j): one matrix product, about a local
+        # origin so that the squares stay small (a tie between equidistant vertices only changes
+        # where Newton starts).
+        ox, oy = float(cx[0]), float(cy[0])
+        cm = np.stack([cx - ox, cy - oy])  # (2, C)
+        cc = 0.5 * (cm[0] * cm[0] + cm[1] * cm[1])
+        pts = np.stack([px - ox, py - oy], axis=1)  # (P, 2)
         rows = max(1, 262_144 // max(cs.size, 1))
         for a in range(0, px.size, rows):
             b = min(a + rows, px.size)
-            d2 = (px[a:b, None] - cx[None, :]) ** 2 + (py[a:b, None] - cy[None, :]) ** 2
-            s[a:b] = cs[np.argmin(d2, axis=1)]
+            s[a:b] = cs[np.argmin(cc - pts[a:b] @ cm, axis=1)]
         for _ in range(10):
             rx, ry, c, sn, k = self._frame(s, exact)
             ex, ey = px - rx, py - ry
@@ -330,7 +454,10 @@ class ReferenceLine:
     def to_frenet(self, cs: CartesianState, *, s_hint=None, window: float | None = None) -> FrenetState:
         """Cartesian state -> Frenet state (time derivatives). Valid where 1 - k d > 0."""
         s, d = self.project(cs.x, cs.y, s_hint=s_hint, window=window)
-        _, _, rh, rk, rdk = self.exact(s)
+        if s.size == 1:
+            _, _, rh, rk, rdk = (np.array([q]) for q in self._exact_point(float(s[0])))
+        else:
+            _, _, rh, rk, rdk = self.exact(s)
         dtheta = np.asarray(cs.yaw, dtype=float) - rh
         v, a, k = (np.asarray(q, dtype=float) for q in (cs.v, cs.a, cs.kappa))
         one_kd = 1.0 - rk * d
@@ -350,3 +477,50 @@ class ReferenceLine:
     def interpolate_per_point(self, values, s):
         """Per-input-point values (e.g. road bounds) interpolated at arc lengths s."""
         return np.interp(s, self.input_s, values)
+
+
+class LineCache:
+    """Reference lines of recently seen polylines, reused while the same polyline comes back.
+
+    A planning client usually sends the same reference path for many cycles; building the line
+    (spline, arc length, dense table) is then per-request-invariant work. Keys are the exact
+    bytes of the float64 coordinates plus the table parameters, so a hit is the very line a cold
+    build would produce. Bounded by entries and by total table samples (memory); least recently
+    used entries go first. Thread-safe. `max_lines = 0` disables it.
+    """
+
+    def __init__(self, max_lines: int = 8, max_samples: int = 400_000):
+        self.max_lines, self.max_samples = max_lines, max_samples
+        self._lines: OrderedDict = OrderedDict()
+        self._samples = 0
+        self._lock = threading.Lock()
+        self.hits = self.misses = 0
+
+    def get(self, x, y, *, step: float = 0.1, extension: float = 200.0) -> ReferenceLine:
+        """The line through (x, y), from the cache when that exact polyline was seen (raises as ReferenceLine)."""
+        if self.max_lines <= 0:
+            return ReferenceLine(x, y, step=step, extension=extension)
+        xa, ya = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        key = (xa.shape, xa.tobytes(), ya.shape, ya.tobytes(), float(step), float(extension))
+        with self._lock:
+            line = self._lines.get(key)
+            if line is not None:
+                self._lines.move_to_end(key)
+                self.hits += 1
+                return line
+        line = ReferenceLine(xa, ya, step=step, extension=extension)
+        size = line.table_s.size
+        with self._lock:
+            self.misses += 1
+            if key not in self._lines and size <= self.max_samples:
+                self._lines[key] = line
+                self._samples += size
+                while len(self._lines) > self.max_lines or self._samples > self.max_samples:
+                    _, old = self._lines.popitem(last=False)
+                    self._samples -= old.table_s.size
+        return line
+
+    def clear(self) -> None:
+        with self._lock:
+            self._lines.clear()
+            self._samples = 0
