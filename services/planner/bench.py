@@ -3,8 +3,9 @@
 Rows: the standard scene (gently curved 125 m path, ego at 10 m/s, 4.5 x 1.8 m obstacles: parked,
 moving along the lanes, one oncoming; 7 lateral offsets x 6 horizons x 9 speeds of velocity
 keeping plus the other active modes; 50 steps of 0.1 s; every candidate fully checked against every
-obstacle at every step) with 0, 10 and 50 obstacles, and a dense grid of about 1,500 candidates.
-Then the round trip of real queries through a Python router to a planner process, minus the
+obstacle at every step) with 0, 10 and 50 obstacles, and a dense grid of about 1,500 candidates;
+the 10-obstacle scene also cold (the reference line built every cycle, as for a client whose path
+changes every cycle; the other rows reuse the cached line of their repeated request). Then the round trip of real queries through a Python router to a planner process, minus the
 planner's own compute time.
 """
 
@@ -25,11 +26,15 @@ from services.planner.memory import tune_allocator
 from services.planner.scenarios import standard_request
 
 ROWS = (
-    ("standard, 0 obstacles", dict(n_obstacles=0)),
-    ("standard, 10 obstacles", dict(n_obstacles=10)),
-    ("standard, 50 obstacles", dict(n_obstacles=50)),
-    ("dense grid, 10 obstacles", dict(n_obstacles=10, lateral=11, horizons=10, speeds=13)),
+    ("standard, 0 obstacles", dict(n_obstacles=0), True),
+    ("standard, 10 obstacles", dict(n_obstacles=10), True),
+    ("standard, 10 obstacles, cold", dict(n_obstacles=10), False),
+    ("standard, 50 obstacles", dict(n_obstacles=50), True),
+    ("dense grid, 10 obstacles", dict(n_obstacles=10, lateral=11, horizons=10, speeds=13), True),
 )
+"""(scene, request builder arguments, warm). Warm rows repeat one request, so after the first cycle the
+planner reuses the reference line it built (Planner's line cache: a client sending the same reference
+path every cycle); the cold row plans with the cache off, building the line every cycle."""
 
 
 def cpu_model() -> str:
@@ -49,23 +54,26 @@ def percentile(values, q: float) -> float:
 
 
 def bench_core(cycles: int, warmup: int = 5) -> list[dict]:
-    """Time `Planner.plan` on each row's request; one dict per row."""
-    planner = Planner()
+    """Time `Planner.plan` on each row's request; one dict per row (wall time, and the process CPU time)."""
+    warm_planner, cold_planner = Planner(), Planner(line_cache=0)
     rows = []
-    for name, kw in ROWS:
+    for name, kw, warm in ROWS:
+        planner = warm_planner if warm else cold_planner
         req = standard_request(**kw)
         for _ in range(warmup):
             planner.plan(req)
-        times, reply = [], None
+        times, cpu, reply = [], [], None
         for _ in range(cycles):
-            t0 = time.perf_counter()
+            c0, t0 = time.process_time(), time.perf_counter()
             reply = planner.plan(req)
             times.append((time.perf_counter() - t0) * 1e3)
+            cpu.append((time.process_time() - c0) * 1e3)
         med, p95 = statistics.median(times), percentile(times, 95)
         stages = {k: round(v, 3) for k, v in reply.stats.stage_ms.items()}
         rows.append(
             {
                 "scene": name,
+                "reference_line": "cached" if warm else "built every cycle",
                 "obstacles": len(req.obstacles),
                 "candidates": reply.stats.candidates,
                 "per_mode": reply.stats.per_mode,
@@ -73,6 +81,8 @@ def bench_core(cycles: int, warmup: int = 5) -> list[dict]:
                 "p95_ms": round(p95, 3),
                 "p95_over_median": round(p95 / med, 2),
                 "candidates_per_ms": round(reply.stats.candidates / med, 1),
+                "min_ms": round(min(times), 3),
+                "cpu_median_ms": round(statistics.median(cpu), 3),
                 "status": reply.status,
                 "mode": reply.mode,
                 "stage_ms_last": stages,
@@ -110,18 +120,26 @@ def print_table(result: dict, out=sys.stdout) -> None:
     print(
         f"PaaS planner benchmark - CPU: {result['cpu']} ({result['cores']} cores), {result['cycles']} cycles", file=out
     )
-    head = f"{'scene':<26}{'cands':>6}  {'per mode':<44}{'median ms':>10}{'p95 ms':>8}{'p95/med':>8}{'cand/ms':>9}"
+    head = (
+        f"{'scene':<30}{'cands':>6}  {'per mode':<28}{'median ms':>10}{'p95 ms':>8}{'p95/med':>8}{'cand/ms':>9}"
+        f"{'min ms':>8}{'cpu ms':>8}"
+    )
     print(head, file=out)
     print("-" * len(head), file=out)
     for r in result["core"]:
         modes = ", ".join(f"{k.replace('velocity_keeping', 'vk')} {v}" for k, v in sorted(r["per_mode"].items()))
         print(
-            f"{r['scene']:<26}{r['candidates']:>6}  {modes:<44}{r['median_ms']:>10.2f}{r['p95_ms']:>8.2f}"
-            f"{r['p95_over_median']:>8.2f}{r['candidates_per_ms']:>9.1f}",
+            f"{r['scene']:<30}{r['candidates']:>6}  {modes:<28}{r['median_ms']:>10.2f}{r['p95_ms']:>8.2f}"
+            f"{r['p95_over_median']:>8.2f}{r['candidates_per_ms']:>9.1f}{r['min_ms']:>8.2f}{r['cpu_median_ms']:>8.2f}",
             file=out,
         )
     std = next(r for r in result["core"] if r["scene"] == "standard, 10 obstacles")
     print(f"stage times of the standard scene (ms, last cycle): {std['stage_ms_last']}", file=out)
+    print(
+        "warm rows reuse the cached reference line of the repeated request; the cold row builds it every cycle;"
+        " cpu ms = median process CPU time per cycle",
+        file=out,
+    )
     rt = result.get("round_trip")
     if rt:
         print(

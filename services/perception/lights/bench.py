@@ -5,9 +5,9 @@ follower (:func:`services.perception.drive.drive`, ground-truth lights, no plann
 instant (10 Hz) the simulator's camera renders the frame, it is JPEG-encoded as on the wire, and the
 recogniser (ground-truth ego pose) outputs the state of the ego's light at the next junction.
 
-Truth per frame: the World's own gating (the route's next junction entry and the light governing its
-connector, `LightController.light_of_lane`) and that light's state; frames with no governed junction
-within `max_distance` are "none" (expected output `off`). Scored: the confusion matrix over
+Truth per frame: the World's own tables (the route's junction entries whose connector a light governs,
+`LightController.light_of_lane`): the next such entry ahead and that light's state; frames with no
+governed junction within `max_distance` (80 m) expect `off`. Scored: the confusion matrix over
 (red, yellow, green, off) x (red, yellow, green, off, unknown), accuracy per distance bin to the stop
 line (0-20, 20-40, 40-60, 60-80 m), the safety-critical **false green when red** count, gate agreement
 (same signal as the World's), and latency (decode + gate + crops + CNN) per frame; rendering and JPEG
@@ -37,18 +37,28 @@ BINS = (0.0, 20.0, 40.0, 60.0, 80.0)
 _SIM = {0: "green", 1: "yellow", 2: "red", 3: "off"}
 
 
-def _truth(world, gate) -> tuple[str, str | None, float]:
+def _world_entries(world) -> list[tuple[float, int]]:
+    """(route s, light index) of every junction entry of the route that a light governs, per the World."""
+    el, es = world.route_entry_lane, world.route_entry_s
+    out = {}
+    for lane, s in zip(el, es, strict=True):
+        if lane >= 0 and world.lights.light_of_lane[lane] >= 0:
+            out[float(s)] = int(world.lights.light_of_lane[lane])
+    return sorted(out.items())
+
+
+def _truth(world, entries, gate) -> tuple[str, str | None, float]:
     """(state, signal id, route distance to the stop line) of the ego's governing light per the World."""
     x, y = world.ego.centre
-    k = gate.locate(x, y)  # route point (same route as the world's)
-    el = int(world.route_entry_lane[k])
-    if el < 0:
-        return "off", None, math.inf
-    li = int(world.lights.light_of_lane[el])
-    dist = float(world.route_entry_s[k] - world.map_route.s[k])
-    if li < 0 or dist > gate.max_distance:
-        return "off", None, dist
-    return _SIM[int(world.lights.state[li])], world.lights.ids[li], dist
+    k = gate.locate(x, y)  # route point (the Route message is the world's route)
+    s_ego = float(world.map_route.s[k])
+    for s, li in entries:
+        d = s - s_ego
+        if d > -0.5:
+            if d > gate.max_distance:
+                break
+            return _SIM[int(world.lights.state[li])], world.lights.ids[li], d
+    return "off", None, math.inf
 
 
 def run(names=SCENARIOS, seeds=(1, 2), seconds: float = 60.0, log=None) -> dict:
@@ -72,6 +82,7 @@ def run(names=SCENARIOS, seeds=(1, 2), seconds: float = 60.0, log=None) -> dict:
                 if rec is None:
                     cam = camera_for(w)
                     rec = LightRecognizer(w.roadmap, run_.route)
+                    entries = _world_entries(w)
                 x, y = w.ego.centre
                 pose = (x, y, w.ego.state.yaw)
                 t0 = time.perf_counter()
@@ -84,7 +95,7 @@ def run(names=SCENARIOS, seeds=(1, 2), seconds: float = 60.0, log=None) -> dict:
                 render.append(t1 - t0)
                 encode.append(t2 - t1)
                 lat.append(t3 - t2)
-                truth, sig, dist = _truth(w, rec.gate)
+                truth, sig, dist = _truth(w, entries, rec.gate)
                 conf[TRUTH.index(truth), PRED.index(out.state)] += 1
                 if sig is not None:
                     gate_total += 1

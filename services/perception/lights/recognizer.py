@@ -5,11 +5,11 @@ the world), :meth:`LightRecognizer.observe`
 
 1. asks the :class:`~services.perception.lights.roi.JunctionGate` for the next signalised junction entry
    on the route (the lights that control the ego's lane there, nothing else);
-2. projects each of those lights' housings (map position + the signal model) into the image: the ROI;
+2. projects each head of those lights (map positions + the signal model) into the image: the ROIs;
 3. crops every ROI, resizes it to the network input (OpenCV, area interpolation) and classifies all crops
    in one batch with :class:`~services.perception.lights.model.LightNet` (softmax probabilities);
 4. returns Z_ego = [P_ego, state]: the stop line in the body frame and the state with its confidence,
-   per light and fused (the most confident visible light) for the junction.
+   per light (its most confident head) and fused (the most confident light) for the junction.
 
 A light whose ROI falls outside the image, whose housing spans fewer than `min_housing_px` pixels, or
 whose best class has a probability under `min_confidence` (typically occluded by a vehicle ahead) is
@@ -99,20 +99,19 @@ class LightRecognizer:
             out.latency = time.perf_counter() - t0
             return out
         mc = self.model.config
-        rois, inputs = [], []
-        for k in entry.signals:
-            sig = self.gate.signals[k]
-            roi, size = housing_roi(sig.x, sig.y, pose, K, mount, width, height, cfg.signal)
-            if roi is not None and size < cfg.min_housing_px:
-                roi = None
-            rois.append(roi)
-            if roi is not None:
+        rois, inputs, owner = [], [], []
+        for n, k in enumerate(entry.signals):
+            for hx, hy in self.gate.heads[k]:
+                roi, size = housing_roi(hx, hy, pose, K, mount, width, height, cfg.signal)
+                if roi is None or size < cfg.min_housing_px:
+                    continue
+                rois.append(roi)
+                owner.append(n)
                 inputs.append(crop_input(rgb, roi, mc.input_h, mc.input_w))
         probs = self.classify(np.stack(inputs) if inputs else np.zeros((0, 3, mc.input_h, mc.input_w), np.float32))
         sx, sy = to_body(entry.stop_x, entry.stop_y, pose)
-        j = 0
         best = None
-        for k, roi in zip(entry.signals, rois, strict=True):
+        for n, k in enumerate(entry.signals):
             sig = self.gate.signals[k]
             ob = TrafficLightObservation(
                 signal=sig.id,
@@ -124,12 +123,14 @@ class LightRecognizer:
                 stop_map_y=entry.stop_y,
                 distance=dist,
             )
-            if roi is not None:
+            # The light's most confident head decides (the near one may be occluded or out of view).
+            heads = [j for j, o in enumerate(owner) if o == n]
+            if heads:
+                j = max(heads, key=lambda i: float(probs[i].max()))
                 p = probs[j]
-                j += 1
                 c = int(np.argmax(p))
                 ob.probabilities = [float(v) for v in p]
-                ob.roi = [float(v) for v in roi]
+                ob.roi = [float(v) for v in rois[j]]
                 if p[c] >= cfg.min_confidence:
                     ob.state = CLASSES[c]  # type: ignore[assignment]
                     ob.confidence = float(p[c])

@@ -11,8 +11,10 @@ has to tell the state of a light it already knows is there. Two steps, both pure
    approach lane. Only the next guarded entry ahead of the ego (within ``max_distance`` along the route)
    counts, so the lights of crossing roads and of other junctions in view are never read: the paper's
    gating against false positives.
-2. **ROI** (:func:`housing_roi`): the housing of each guarded light (a box of the map's signal
-   geometry: centre height, width, height; :class:`SignalModel`) is projected through the pinhole
+2. **ROI** (:func:`housing_roi`): each head of each guarded light (the head at the signal position
+   and its far-side repeater across the junction, both from the map:
+   :func:`services.simulator.sensors.camera.signal_heads`), a box of the map's signal geometry
+   (centre height, width, height; :class:`SignalModel`), is projected through the pinhole
    (schemas/camera.py: u = fx X / Z + cx, v = fy Y / Z + cy) with the ego pose given (ground truth or
    the localization estimate); the bounding rectangle of its 8 corners, grown by a margin that covers
    the pose error, is the crop the classifier reads.
@@ -28,7 +30,7 @@ import numpy as np
 from paas.maps import RoadMap
 from paas.maps.model import LaneKey
 from schemas.perception import Extrinsics
-from services.simulator.sensors.camera import project, world_to_optical
+from services.simulator.sensors.camera import project, signal_heads, world_to_optical
 
 
 @dataclass(frozen=True)
@@ -70,6 +72,8 @@ class JunctionGate:
         self.s = np.concatenate(([0.0], np.cumsum(seg)))
         self.heading = np.arctan2(np.gradient(self.y), np.gradient(self.x))
         self.signals = [s for s in roadmap.signals if s.kind == "traffic_light"]
+        self.heads = [[(x, y) for x, y, _ in signal_heads(roadmap, s)] for s in self.signals]
+        """Per signal: map (x, y) of its heads (at the signal, and the far-side repeater across the junction)."""
         guards: dict[str, list[int]] = {}
         for k, sig in enumerate(self.signals):
             for key in sig.controlled_lanes:

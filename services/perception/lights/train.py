@@ -2,12 +2,12 @@
 
 Data (generated here, seeded, nothing downloaded): for every town of the `SCENARIOS` (a World of its
 first scenario with seed 100, one the benchmark's closed-loop runs do not use), the ego is placed on an
-approach lane of each traffic light of the map, 2-75 m before the junction connector the light governs,
+approach lane of each traffic light of the map, 0-75 m before the junction connector the light governs,
 looking along the lane (lateral offset +-0.6 m, heading +-3 deg); every light gets a random state (red,
 yellow, green, off); a sample is kept only when the light's lamp is visible (lighting it changes pixels
 in its ROI: occluded lights have no observable state); the front camera
 renders the frame (NPCs and buildings included, so occluders appear as they do on the road), it
-goes through JPEG (as on the wire), and the light's ROI is cut with a pose perturbed by
+goes through JPEG (as on the wire), and the ROI of each of the light's heads (beside the stop line, far side) is cut with a pose perturbed by
 0.3 m / 0.7 deg (the localization error the crop margin must absorb) and a random +-15 % scale. Labels
 are the states that were set: ground truth, never an agent channel.
 
@@ -55,8 +55,8 @@ _SIM_TO_CLASS = {
 def make_samples(
     names=SCENARIOS, per_light: int = 40, seed: int = 0, config: RecognizerConfig | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Network inputs (N, 3, h, w) float32, labels (N,) int64, stop-line distances (N,) m (see module doc)."""
-    from services.simulator.sensors.camera import HOUSING, camera_for
+    """Network inputs (N, 3, h, w) float32, labels (N,) int64, camera-to-head distances (N,) m (see module doc)."""
+    from services.simulator.sensors.camera import HOUSING, camera_for, signal_heads
     from services.simulator.world.scenario import SCENARIO_DIR, load_scenario
     from services.simulator.world.world import World
 
@@ -83,7 +83,7 @@ def make_samples(
                 # On an approach lane of the light, d m before its connector, looking along the lane.
                 c = conns[int(rng.integers(len(conns)))]
                 lane = net.predecessors[c][int(rng.integers(len(net.predecessors[c])))]
-                d = float(rng.uniform(2.0, 75.0))
+                d = float(rng.uniform(0.0, 75.0))
                 s = float(net.length[lane]) - d
                 if s < 0 and net.predecessors[lane]:
                     lane = net.predecessors[lane][0]
@@ -101,34 +101,38 @@ def make_samples(
                     pose[2] + math.radians(float(rng.normal(0, 0.7))),
                 )
                 w, h = cam.config.width, cam.config.height
-                roi, size = housing_roi(sig.x, sig.y, noisy, cam.K, cam.config.mount, w, h, cfg.signal)
-                if roi is None or size < cfg.min_housing_px:
+                rois = []
+                for hx, hy, _ in signal_heads(world.roadmap, sig):
+                    roi, size = housing_roi(hx, hy, noisy, cam.K, cam.config.mount, w, h, cfg.signal)
+                    if roi is not None and size >= cfg.min_housing_px:
+                        rois.append((roi, math.hypot(hx - pose[0], hy - pose[1])))
+                if not rois:
                     continue
                 states = rng.integers(0, 4, len(lc.ids)).astype(np.int8)
-                # Visibility: the light's lamps must change pixels inside the ROI (else it is occluded: no label).
+                # Visibility: lighting the lamp must change pixels inside a head's ROI (else occluded: no label).
                 lc.state = states.copy()
                 lc.state[li] = OFF_CODE
                 dark = cam.render_world(world, pose)
                 lc.state[li] = RED_CODE
                 lit = cam.render_world(world, pose)
-                u0, v0, u1, v1 = roi
-                changed = int((np.abs(lit[v0:v1, u0:u1].astype(int) - dark[v0:v1, u0:u1]).max(axis=2) > 40).sum())
-                lamp_area = math.pi * (cam.K[0, 0] * HOUSING.lamp_radius / max(d, 1.0)) ** 2
-                if changed < max(3.0, 0.3 * lamp_area):
-                    continue
                 lc.state = states
                 img = (
                     dark if states[li] == OFF_CODE else lit if states[li] == RED_CODE else cam.render_world(world, pose)
                 )
                 rgb = decode_image(cam.image_message(img, session="train", tick=0, stamp=0.0))
-                g = float(rng.uniform(-0.15, 0.15))
-                du, dv = g * (u1 - u0), g * (v1 - v0)
-                roi = (int(max(u0 - du, 0)), int(max(v0 - dv, 0)), int(min(u1 + du, w)), int(min(v1 + dv, h)))
-                if roi[2] - roi[0] < 2 or roi[3] - roi[1] < 2:
-                    continue
-                xs.append(crop_input(rgb, roi, mc.input_h, mc.input_w))
-                ys.append(_SIM_TO_CLASS[int(states[li])])
-                ds.append(d)
+                for (u0, v0, u1, v1), dist in rois:
+                    diff = np.abs(lit[v0:v1, u0:u1].astype(int) - dark[v0:v1, u0:u1]).max(axis=2)
+                    lamp_area = math.pi * (cam.K[0, 0] * HOUSING.lamp_radius / max(dist, 1.0)) ** 2
+                    if int((diff > 40).sum()) < max(3.0, 0.3 * lamp_area):
+                        continue
+                    g = float(rng.uniform(-0.15, 0.15))
+                    du, dv = g * (u1 - u0), g * (v1 - v0)
+                    roi = (int(max(u0 - du, 0)), int(max(v0 - dv, 0)), int(min(u1 + du, w)), int(min(v1 + dv, h)))
+                    if roi[2] - roi[0] < 2 or roi[3] - roi[1] < 2:
+                        continue
+                    xs.append(crop_input(rgb, roi, mc.input_h, mc.input_w))
+                    ys.append(_SIM_TO_CLASS[int(states[li])])
+                    ds.append(dist)
     return np.stack(xs), np.array(ys, dtype=np.int64), np.array(ds)
 
 

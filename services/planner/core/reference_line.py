@@ -288,10 +288,8 @@ class ReferenceLine:
             return x0 + ds * math.cos(h0), y0 + ds * math.sin(h0), h0, 0.0, 0.0
         sf, uf = self._sf, self._uf
         j = min(max(int(np.searchsorted(sf, s, side="right")) - 1, 0), sf.size - 2)
-        if s == sf[-1]:
-            u = float(uf[-1])
-        else:
-            u = float((uf[j + 1] - uf[j]) / (sf[j + 1] - sf[j]) * (s - sf[j]) + uf[j])
+        slope = (uf[j + 1] - uf[j]) / (sf[j + 1] - sf[j])  # np.interp's formula
+        u = float(uf[-1]) if s == sf[-1] else float(slope * (s - sf[j]) + uf[j])
         kn = self._x.knots
         i = min(max(int(np.searchsorted(kn, u, side="right")) - 1, 0), self._x.c0.size - 1)
         t = u - float(kn[i])
@@ -299,7 +297,12 @@ class ReferenceLine:
         for sp in (self._x, self._y):
             c0, c1, c2, c3 = float(sp.c0[i]), float(sp.c1[i]), float(sp.c2[i]), float(sp.c3[i])
             out.append(
-                (c0 + t * (c1 + t * (c2 + t * c3)), c1 + t * (2.0 * c2 + 3.0 * c3 * t), 2.0 * c2 + 6.0 * c3 * t, 6.0 * c3)
+                (
+                    c0 + t * (c1 + t * (c2 + t * c3)),
+                    c1 + t * (2.0 * c2 + 3.0 * c3 * t),
+                    2.0 * c2 + 6.0 * c3 * t,
+                    6.0 * c3,
+                )
             )
         (x, dx, ddx, dddx), (y, dy, ddy, dddy) = out
         q = dx * dx + dy * dy

@@ -17,11 +17,13 @@ A frame is painted back to front (painter's algorithm), everything vectorised pe
    vehicles and pedestrians, and a pole + housing per traffic light; each visible face (back faces culled)
    is filled with the box colour shaded by the face's direction (a fixed sun);
 4. on each traffic-light housing's front face, three lamps (red top, yellow, green bottom): the one of
-   the light's current state lit, the others dark; "off" leaves all three dark.
+   the light's current state lit, the others dark; "off" leaves all three dark. Each light has two heads
+   (:func:`signal_heads`): one at its OpenDRIVE signal position beside the stop line and a far-side
+   repeater across the junction, so a car waiting at the line still sees its light.
 
 Polygons crossing the near plane are clipped in 3D (Sutherland & Hodgman 1974) before projection.
-The housing geometry (:data:`HOUSING`) stands at the OpenDRIVE signal position, facing the approach it
-controls; perception finds it from the same map position (it knows the map, not the state).
+The housing geometry (:data:`HOUSING`) stands at the head positions, facing the approach it controls;
+perception finds the heads from the same map (it knows the map, not the state).
 """
 
 from __future__ import annotations
@@ -246,6 +248,55 @@ def _clip_near(poly: np.ndarray, near: float) -> np.ndarray:
 # Box faces by corner index: corners 0-3 bottom (+x+y, +x-y, -x-y, -x+y in the box frame), 4-7 top.
 _FACES = np.array([[0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7], [4, 5, 6, 7]])
 _FACE_NORMALS_LOCAL = np.array([[1.0, 0, 0], [0, -1.0, 0], [-1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]])
+
+
+_JUNCTION_POINTS: dict[int, dict[str, np.ndarray]] = {}
+
+
+def _junction_points(roadmap: RoadMap) -> dict[str, np.ndarray]:
+    """(N, 2) centreline points of every junction's connector lanes (cached per map object)."""
+    key = id(roadmap)
+    pts = _JUNCTION_POINTS.get(key)
+    if pts is None:
+        acc: dict[str, list[np.ndarray]] = {}
+        for lane in roadmap.lanes.values():
+            if lane.in_junction:
+                acc.setdefault(lane.junction, []).append(np.column_stack((lane.x, lane.y)))
+        pts = {j: np.concatenate(v) for j, v in acc.items()}
+        _JUNCTION_POINTS[key] = pts
+        weakref.finalize(roadmap, _JUNCTION_POINTS.pop, key, None)
+    return pts
+
+
+def signal_heads(roadmap: RoadMap, sig) -> list[tuple[float, float, float]]:
+    """(x, y, approach heading) of a traffic light's heads, from the map alone (the simulator and perception agree).
+
+    The near head stands at the OpenDRIVE signal position; a far-side head repeats it across the junction
+    (the signal position moved along the approach by the junction's extent: the farthest connector point
+    of the junction ahead of the stop line), so a vehicle waiting at the stop line, whose camera no longer
+    sees the near head beside it, still sees the light. The approach heading is that of the first
+    controlled junction connector at its start (or of the controlled lane at its end).
+    """
+    lanes = [roadmap.lanes[k] for k in sig.controlled_lanes if k in roadmap.lanes]
+    conn = next((ln for ln in lanes if ln.in_junction), None)
+    if conn is None:
+        if not lanes:
+            return [(float(sig.x), float(sig.y), float(sig.heading) + math.pi)]
+        ln = lanes[0]
+        return [(float(sig.x), float(sig.y), float(ln.heading[-1]))]
+    h = float(conn.heading[0])
+    c, s = math.cos(h), math.sin(h)
+    pts = _junction_points(roadmap).get(conn.junction)
+    heads = [(float(sig.x), float(sig.y), h)]
+    if pts is not None and len(pts):
+        ahead = float(((pts[:, 0] - conn.x[0]) * c + (pts[:, 1] - conn.y[0]) * s).max())
+        along = (sig.x - conn.x[0]) * c + (sig.y - conn.y[0]) * s  # the signal's own offset past the stop line
+        reach = float(np.clip(ahead - along, FAR_HEAD_MIN, FAR_HEAD_MAX))
+        heads.append((float(sig.x) + c * reach, float(sig.y) + s * reach, h))
+    return heads
+
+
+FAR_HEAD_MIN, FAR_HEAD_MAX = 6.0, 45.0  # m: clamp of the far-side head's distance past the near one
 
 
 class Camera:
@@ -499,14 +550,24 @@ class Camera:
     # --- the World --------------------------------------------------------------------------------
 
     def lights_of(self, world) -> LightSet:
-        """The World's traffic lights (positions and approach headings cached; states of this tick)."""
+        """The World's traffic-light heads (:func:`signal_heads`, cached) with this tick's states."""
         lc = world.lights
         if self._lights_cache is None or self._lights_cache[0] != id(lc):
-            xs = np.array([s.x for s in lc.signals], dtype=float)
-            ys = np.array([s.y for s in lc.signals], dtype=float)
-            self._lights_cache = (id(lc), LightSet(xs, ys, np.asarray(lc.heading, dtype=float), lc.state))
+            xs, ys, hs, owner = [], [], [], []
+            for li, sig in enumerate(lc.signals):
+                for x, y, h in signal_heads(world.roadmap, sig):
+                    xs.append(x)
+                    ys.append(y)
+                    hs.append(h)
+                    owner.append(li)
+            self._lights_owner = np.array(owner, dtype=np.int64)
+            self._lights_cache = (
+                id(lc),
+                LightSet(np.array(xs), np.array(ys), np.array(hs), np.zeros(len(xs), np.int8)),
+            )
         ls = self._lights_cache[1]
-        return LightSet(ls.x, ls.y, ls.approach, np.asarray(lc.state))
+        state = np.asarray(lc.state)
+        return LightSet(ls.x, ls.y, ls.approach, state[self._lights_owner] if len(state) else ls.state)
 
     def render_world(self, world, pose: tuple[float, float, float] | None = None) -> np.ndarray:
         """A frame of a :class:`~services.simulator.world.World` at its current tick (ego excluded)."""

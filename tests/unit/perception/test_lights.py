@@ -182,3 +182,24 @@ def test_bad_image_is_rejected_and_counted(world, camera):
     assert rec.errors == 1
     wire = msgspec.msgpack.decode(msgspec.msgpack.encode(out), type=LightObservations)
     assert wire.status == "error"
+
+
+def test_far_side_head_is_in_view_at_the_stop_line(world, camera):
+    from services.simulator.sensors.camera import signal_heads
+
+    route = world.route_message("t")
+    gate = JunctionGate(world.roadmap, route.x, route.y, route.lanes)
+    entry = gate.entries[0]
+    sig = gate.signals[entry.signals[0]]
+    heads = signal_heads(world.roadmap, sig)
+    assert len(heads) == 2 and heads[0][:2] == (sig.x, sig.y)
+    (nx, ny, h), (fx, fy, h2) = heads
+    assert h == h2
+    # The far head is across the junction, along the approach.
+    assert (fx - nx) * math.cos(h) + (fy - ny) * math.sin(h) >= 6.0
+    # Waiting with the front bumper at the stop line: the near head is out of the image, the far one in it.
+    pose = (entry.stop_x - math.cos(h) * 2.4, entry.stop_y - math.sin(h) * 2.4, h)
+    m = camera.config.mount
+    near_roi, _ = housing_roi(nx, ny, pose, camera.K, m, 1280, 720, SignalModel())
+    far_roi, _ = housing_roi(fx, fy, pose, camera.K, m, 1280, 720, SignalModel())
+    assert near_roi is None and far_roi is not None

@@ -51,18 +51,28 @@ def requests() -> list[tuple[str, PlanRequest]]:
         out.append((f"standard_{n}", standard_request(n)))
     out.append(("dense_10", standard_request(10, lateral=11, horizons=10, speeds=13)))
     std = standard_request(10)
-    out.append(("standard_10_candidates", msgspec.structs.replace(
-        std, options=msgspec.structs.replace(std.options, return_candidates=True))))
+    out.append(
+        (
+            "standard_10_candidates",
+            msgspec.structs.replace(std, options=msgspec.structs.replace(std.options, return_candidates=True)),
+        )
+    )
     out.append(("standard_10_cautious", msgspec.structs.replace(std, style=0.0)))
     out.append(("standard_10_sporty", msgspec.structs.replace(std, style=1.0)))
-    x, y = curved_path()
+    x, _ = curved_path()
     road = RoadBounds(left=[5.25] * len(x), right=[-2.5 - 0.01 * i for i in range(len(x))])
     out.append(("standard_10_road_arrays", msgspec.structs.replace(std, road=road)))
     out.append(("standstill", straight_request(v=0.0, desired_speed=10.0)))
     out.append(("low_speed", straight_request(v=1.2, desired_speed=8.0)))
-    out.append(("low_speed_offset", msgspec.structs.replace(
-        straight_request(v=1.0, desired_speed=8.0), ego=msgspec.structs.replace(
-            straight_request(v=1.0).ego, y=0.6, yaw=0.05))))
+    out.append(
+        (
+            "low_speed_offset",
+            msgspec.structs.replace(
+                straight_request(v=1.0, desired_speed=8.0),
+                ego=msgspec.structs.replace(straight_request(v=1.0).ego, y=0.6, yaw=0.05),
+            ),
+        )
+    )
     out.append(("red_light", straight_request(v=10.0, stops=[(40.0, 0.0, "red_light")])))
     out.append(("red_light_close", straight_request(v=6.0, stops=[(14.0, 0.0, "red_light")])))
     out.append(("yellow_far", straight_request(v=10.0, stops=[(37.25, 0.0, "yellow_light")])))
@@ -101,21 +111,42 @@ def requests() -> list[tuple[str, PlanRequest]]:
     out.append(("merge_free", straight_request(v=8.0, left=5.25, target_lane=TargetLane(d=3.5, width=3.5))))
     pv = vehicle(PX, PY, 30.0, 3.5, 8.0, "pv")
     fv = vehicle(PX, PY, 0.0, 3.5, 8.0, "fv")
-    out.append(("merge_gap", straight_request(
-        v=8.0, left=5.25, obstacles=[pv, fv], target_lane=TargetLane(d=3.5, width=3.5))))
-    out.append(("merge_pv_only", straight_request(
-        v=8.0, left=5.25, obstacles=[pv], target_lane=TargetLane(d=3.5, width=3.5))))
-    out.append(("merge_fv_only", straight_request(
-        v=8.0, left=5.25, obstacles=[fv], target_lane=TargetLane(d=3.5, width=3.5))))
+    out.append(
+        ("merge_gap", straight_request(v=8.0, left=5.25, obstacles=[pv, fv], target_lane=TargetLane(d=3.5, width=3.5)))
+    )
+    out.append(
+        ("merge_pv_only", straight_request(v=8.0, left=5.25, obstacles=[pv], target_lane=TargetLane(d=3.5, width=3.5)))
+    )
+    out.append(
+        ("merge_fv_only", straight_request(v=8.0, left=5.25, obstacles=[fv], target_lane=TargetLane(d=3.5, width=3.5)))
+    )
     follower = vehicle(PX, PY, 0.0, 0.0, 12.0, "follower")
     out.append(("follower", straight_request(v=3.0, obstacles=[follower])))
     base = straight_request(v=8.0)
-    out.append(("stitched", msgspec.structs.replace(
-        base, stamp=0.1, ego=msgspec.structs.replace(base.ego, x=5.85), previous_trajectory=_previous(8.0))))
-    out.append(("not_stitched", msgspec.structs.replace(
-        base, stamp=0.1, ego=msgspec.structs.replace(base.ego, x=8.0), previous_trajectory=_previous(8.0))))
-    opts = PlanOptions(dt=0.2, horizon=6.0, horizons=[3.0, 4.5, 6.0], lateral_offsets=[-1.0, 0.0, 1.0, 2.0],
-                       speed_offsets=[-2.0, 0.0, 2.0], return_candidates=True)
+    out.append(
+        (
+            "stitched",
+            msgspec.structs.replace(
+                base, stamp=0.1, ego=msgspec.structs.replace(base.ego, x=5.85), previous_trajectory=_previous(8.0)
+            ),
+        )
+    )
+    out.append(
+        (
+            "not_stitched",
+            msgspec.structs.replace(
+                base, stamp=0.1, ego=msgspec.structs.replace(base.ego, x=8.0), previous_trajectory=_previous(8.0)
+            ),
+        )
+    )
+    opts = PlanOptions(
+        dt=0.2,
+        horizon=6.0,
+        horizons=[3.0, 4.5, 6.0],
+        lateral_offsets=[-1.0, 0.0, 1.0, 2.0],
+        speed_offsets=[-2.0, 0.0, 2.0],
+        return_candidates=True,
+    )
     out.append(("coarse_grid_candidates", straight_request(v=8.0, obstacles=[lead], options=opts)))
     t = np.linspace(0.0, np.pi, 120)
     bend = PlanRequest(
@@ -123,7 +154,8 @@ def requests() -> list[tuple[str, PlanRequest]]:
         stamp=0.0,
         ego=straight_request().ego.__class__(x=30.0, y=0.0, yaw=np.pi / 2, v=7.0),
         reference_path=straight_request().reference_path.__class__(
-            x=(30.0 * np.cos(t)).tolist(), y=(30.0 * np.sin(t)).tolist()),
+            x=(30.0 * np.cos(t)).tolist(), y=(30.0 * np.sin(t)).tolist()
+        ),
         road=RoadBounds(left=3.5, right=-3.5),
         desired_speed=12.0,
     )
@@ -157,8 +189,17 @@ def summarise(reply, with_candidates: bool) -> dict:
     }
     if with_candidates and reply.candidates:
         out["candidates"] = [
-            {"mode": c.mode, "T": c.T, "d": c.d, "cost": c.cost, "feasible": c.feasible, "reason": c.reason,
-             "x_end": c.x[-1], "y_end": c.y[-1], "v_end": c.v[-1]}
+            {
+                "mode": c.mode,
+                "T": c.T,
+                "d": c.d,
+                "cost": c.cost,
+                "feasible": c.feasible,
+                "reason": c.reason,
+                "x_end": c.x[-1],
+                "y_end": c.y[-1],
+                "v_end": c.v[-1],
+            }
             for c in reply.candidates
         ]
     return out
