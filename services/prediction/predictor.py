@@ -9,7 +9,7 @@ stamp, one sample every ``dt`` up to ``horizon``):
   (:mod:`~services.prediction.paths`), one pure-pursuit rollout per path
   (:mod:`~services.prediction.rollout`), probabilities as documented in ``paths``;
 * **stopped vehicles** (v < ``stop_speed``): a stationary hypothesis (1 - ``start_probability``)
-  and a "may start" one (``start_probability``, accelerating at ``start_accel``) along the most
+  and a "may start" one (``start_probability``, below the planner's hard threshold so a standing car never blocks a gap on its own, accelerating at ``start_accel``) along the most
   probable path;
 * **crawling vehicles** (below ``crawl_ratio`` x the lane limit): the most probable path twice, once
   keeping the current speed (``hold_probability`` of that path's share) and once moving off;
@@ -60,7 +60,7 @@ class Predictor:
         margin: float = 10.0,
         turn_weighting: bool = True,
         stop_speed: float = 0.3,
-        start_probability: float = 0.1,
+        start_probability: float = 0.05,
         hold_probability: float = 0.3,
         yield_probability: float = 0.35,
         start_accel: float = 1.0,

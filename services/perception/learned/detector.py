@@ -2,8 +2,9 @@
 
 Points go to the body frame (the sweep's extrinsics, like the classical detector), are voxelised
 (:mod:`.pillars`), run through the network (:mod:`.model`, torch, `threads` CPU threads, no grad) and
-decoded (:mod:`.decode`). Boxes beyond `max_range` are dropped; a box's `points` is the number of
-returns inside it (for the tracker and the messages).
+decoded (:mod:`.decode`). Boxes beyond `max_range`, and boxes with fewer than `min_points` returns in
+their (slightly grown) footprint, are dropped; a box's `points` is that number of returns (for the
+tracker and the messages).
 """
 
 from __future__ import annotations
@@ -25,10 +26,11 @@ NAME = "pillarnet"
 
 
 class LearnedDetector:
-    def __init__(self, path: Path = weights.DEFAULT, threshold: float = 0.2, threads: int = 1) -> None:
+    def __init__(self, path: Path = weights.DEFAULT, threshold: float = 0.2, threads: int = 1, min_points: int = 2):
         self.model, self.meta = weights.load(path)
         self.threshold = threshold
         self.threads = threads
+        self.min_points = min_points
 
     def boxes(self, xyzi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(K, 7) boxes, class ids, scores of (N, 4) body-frame points."""
@@ -48,6 +50,8 @@ class LearnedDetector:
         keep = np.hypot(boxes[:, 0], boxes[:, 1]) <= max_range
         boxes, cls, score = boxes[keep], cls[keep], score[keep]
         counts = points_in(body, boxes)
+        seen = counts >= self.min_points  # a box with (almost) no return inside is a hallucination
+        boxes, cls, score, counts = boxes[seen], cls[seen], score[seen], counts[seen]
         return [
             DetectedObject(
                 kind=CLASSES[int(c)],  # type: ignore[arg-type]
@@ -65,19 +69,20 @@ class LearnedDetector:
         ]
 
 
-def points_in(body: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    """Number of (N, 3) points inside each of the (K, 7) boxes' BEV footprints above 0.1 m."""
+def points_in(body: np.ndarray, boxes: np.ndarray, margin: float = 0.2) -> np.ndarray:
+    """Number of (N, 3) points above 0.1 m inside each of the (K, 7) boxes' BEV footprints grown by
+    `margin` m per side (a box a few cm off its object's visible face still counts the face)."""
     if not len(boxes) or not len(body):
         return np.zeros(len(boxes), dtype=np.int64)
     p = body[body[:, 2] > 0.1]
     out = np.zeros(len(boxes), dtype=np.int64)
     for k, b in enumerate(boxes):  # K boxes (tens); each test vectorised over the points
-        r = 0.5 * math.hypot(b[3], b[4])
+        r = 0.5 * math.hypot(b[3], b[4]) + margin
         near = p[(np.abs(p[:, 0] - b[0]) <= r) & (np.abs(p[:, 1] - b[1]) <= r)]
         c, s = math.cos(b[6]), math.sin(b[6])
         u = c * (near[:, 0] - b[0]) + s * (near[:, 1] - b[1])
         v = -s * (near[:, 0] - b[0]) + c * (near[:, 1] - b[1])
-        out[k] = int(np.count_nonzero((np.abs(u) <= 0.5 * b[3]) & (np.abs(v) <= 0.5 * b[4])))
+        out[k] = int(np.count_nonzero((np.abs(u) <= 0.5 * b[3] + margin) & (np.abs(v) <= 0.5 * b[4] + margin)))
     return out
 
 

@@ -3,13 +3,16 @@
 For each scenario with traffic lights and each seed, the ego drives the scenario with the baseline lane
 follower (:func:`services.perception.drive.drive`, ground-truth lights, no planner); at every camera
 instant (10 Hz) the simulator's camera renders the frame, it is JPEG-encoded as on the wire, and the
-recogniser (ground-truth ego pose) outputs the state of the ego's light at the next junction.
+recogniser (ground-truth ego pose, or with `--pose-noise S` one perturbed by S m and S deg, 1 sigma, as a
+stand-in for the localization estimate) outputs the state of the ego's light at the next junction.
 
 Truth per frame: the World's own tables (the route's junction entries whose connector a light governs,
 `LightController.light_of_lane`): the next such entry ahead and that light's state; frames with no
 governed junction within `max_distance` (80 m) expect `off`. Scored: the confusion matrix over
 (red, yellow, green, off) x (red, yellow, green, off, unknown), accuracy per distance bin to the stop
-line (0-20, 20-40, 40-60, 60-80 m), the safety-critical **false green when red** count, gate agreement
+line (0-20, 20-40, 40-60, 60-80 m), the same restricted to *observable* frames (a head of the governing
+light projects into the image with its lamp >= 4 px wide; occlusion is not excluded, so occluded frames
+count against the recogniser), the safety-critical **false green when red** count, gate agreement
 (same signal as the World's), and latency (decode + gate + crops + CNN) per frame; rendering and JPEG
 encoding time of the camera are reported too.
 """
@@ -34,6 +37,7 @@ SCENARIOS = (
 TRUTH = ("red", "yellow", "green", "off")
 PRED = ("red", "yellow", "green", "off", "unknown")
 BINS = (0.0, 20.0, 40.0, 60.0, 80.0)
+LAMP_PX = 4.0  # the issue's target holds wherever the lamp spans >= 4 px
 _SIM = {0: "green", 1: "yellow", 2: "red", 3: "off"}
 
 
@@ -61,13 +65,31 @@ def _truth(world, entries, gate) -> tuple[str, str | None, float]:
     return "off", None, math.inf
 
 
-def run(names=SCENARIOS, seeds=(1, 2), seconds: float = 60.0, log=None) -> dict:
+def _observable(cam, world, li: int, pose) -> bool:
+    """True when a head of light `li` projects into the image with its lamp >= LAMP_PX wide (occlusion ignored)."""
+    from services.perception.lights.roi import SignalModel, housing_roi
+    from services.simulator.sensors.camera import HOUSING
+
+    ls = cam.lights_of(world)
+    c = cam.config
+    cx, cy = cam.camera_centre(pose)
+    for k in np.flatnonzero(cam.lights_owner == li):
+        roi, _ = housing_roi(float(ls.x[k]), float(ls.y[k]), pose, cam.K, c.mount, c.width, c.height, SignalModel())
+        depth = math.hypot(float(ls.x[k]) - cx, float(ls.y[k]) - cy)
+        if roi is not None and 2.0 * cam.K[0, 0] * HOUSING.lamp_radius / max(depth, 1e-3) >= LAMP_PX:
+            return True
+    return False
+
+
+def run(names=SCENARIOS, seeds=(1, 2), seconds: float = 60.0, log=None, pose_noise: float = 0.0) -> dict:
     from schemas.camera import decode_image  # noqa: F401  (decode cost is inside observe)
     from services.perception.drive import drive
     from services.perception.lights.recognizer import LightRecognizer
     from services.simulator.sensors.camera import camera_for
 
     conf = np.zeros((len(TRUTH), len(PRED)), dtype=np.int64)
+    rng = np.random.default_rng(0)
+    conf_obs = np.zeros_like(conf)  # frames whose governing light has a head in view with a lamp >= 4 px
     bins = np.zeros((len(BINS) - 1, 2), dtype=np.int64)  # correct, total (frames with a governing light)
     lat, render, encode = [], [], []
     gate_agree = gate_total = 0
@@ -85,18 +107,24 @@ def run(names=SCENARIOS, seeds=(1, 2), seconds: float = 60.0, log=None) -> dict:
                     entries = _world_entries(w)
                 x, y = w.ego.centre
                 pose = (x, y, w.ego.state.yaw)
+                seen = pose
+                if pose_noise > 0:  # a localization-like error: pose_noise m (1 sigma) and pose_noise deg
+                    e = rng.normal(0.0, 1.0, 3)
+                    seen = (x + pose_noise * e[0], y + pose_noise * e[1], pose[2] + math.radians(pose_noise * e[2]))
                 t0 = time.perf_counter()
                 img = cam.render_world(w)
                 t1 = time.perf_counter()
                 msg = cam.image_message(img, session="bench", tick=w.tick, stamp=w.time)
                 t2 = time.perf_counter()
-                out = rec.observe(msg, pose)
+                out = rec.observe(msg, seen)
                 t3 = time.perf_counter()
                 render.append(t1 - t0)
                 encode.append(t2 - t1)
                 lat.append(t3 - t2)
                 truth, sig, dist = _truth(w, entries, rec.gate)
                 conf[TRUTH.index(truth), PRED.index(out.state)] += 1
+                if sig is None or _observable(cam, w, w.lights.ids.index(sig), pose):
+                    conf_obs[TRUTH.index(truth), PRED.index(out.state)] += 1
                 if sig is not None:
                     gate_total += 1
                     gate_agree += any(o.signal == sig for o in out.observations)
@@ -121,6 +149,10 @@ def run(names=SCENARIOS, seeds=(1, 2), seconds: float = 60.0, log=None) -> dict:
         "unknown_frames": int(conf[:, PRED.index("unknown")].sum()),
         "gate_agreement": gate_agree / gate_total if gate_total else None,
         "confusion": {t: {p: int(conf[i, j]) for j, p in enumerate(PRED)} for i, t in enumerate(TRUTH)},
+        "observable_frames": int(conf_obs.sum()),
+        "accuracy_observable": float(np.trace(conf_obs[:, :4]) / conf_obs.sum()) if conf_obs.sum() else None,
+        "false_green_when_red_observable": int(conf_obs[red, PRED.index("green")]),
+        "confusion_observable": {t: {p: int(conf_obs[i, j]) for j, p in enumerate(PRED)} for i, t in enumerate(TRUTH)},
         "by_distance": {
             f"{BINS[b]:.0f}-{BINS[b + 1]:.0f} m": {
                 "frames": int(bins[b, 1]),
@@ -147,6 +179,11 @@ def _fmt(v) -> str:
 
 
 def print_table(res: dict) -> None:
+    print(
+        f"observable frames (a head in view, lamp >= {LAMP_PX:.0f} px; occlusion not excluded): "
+        f"{res['observable_frames']}, accuracy {_fmt(res['accuracy_observable'])}, "
+        f"false green when red {res['false_green_when_red_observable']}"
+    )
     print(
         f"frames {res['frames']}, accuracy {_fmt(res['accuracy'])}, on governed frames {_fmt(res['accuracy_governed'])}"
     )
@@ -176,11 +213,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scenarios", nargs="*", default=list(SCENARIOS))
     p.add_argument("--seeds", nargs="*", type=int, default=[1, 2])
     p.add_argument("--seconds", type=float, default=60.0, help="sim seconds per run (at most)")
+    p.add_argument(
+        "--pose-noise", type=float, default=0.0, help="perturb the recogniser's ego pose: sigma in m and in deg"
+    )
     a = p.parse_args(argv)
     import torch
 
     torch.set_num_threads(1)
-    res = run(a.scenarios, tuple(a.seeds), a.seconds, log=None if a.json else print)
+    res = run(a.scenarios, tuple(a.seeds), a.seconds, log=None if a.json else print, pose_noise=a.pose_noise)
     if a.json:
         print(json.dumps(res, indent=2))
     else:

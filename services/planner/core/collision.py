@@ -9,9 +9,10 @@ sqrt(w^2/4 + (l/2n)^2). Pedestrians are one disk of radius hypot(l, w)/2.
 Collision (eq. 14): ||p_ego^i(t_k) - p_obs^j(t_k)|| < R_ego + R_obs (+ margin) for any i, j, k.
 The check is exact for the disk model and runs in three vectorised stages, each a sound
 over-approximation of the next, so no overlap is ever pruned:
-  1. (track, step) pairs whose track position comes within reach of that step's union box of
-     all candidates (reach = the radius of a circle covering the ego's disks plus the track's);
-  2. every candidate at those pairs, as one (pairs, candidates) float32 array: separating slabs
+  1. candidates sorted by their final position into G blocks (nearby candidates share a block);
+     (track, block, step) triples whose track position comes within reach of the block's box at
+     that step (reach = the radius of a circle covering the ego's disks plus the track's);
+  2. every member of those blocks, as one (triples, members) float32 array: separating slabs
      along and across the obstacle's axis (every ego disk centre lies within a_e of the ego
      centre along its heading, every obstacle disk centre on the obstacle's axis within a_o);
      the float32 tests keep a 1 mm slack, so rounding cannot prune a touching pair;
@@ -27,6 +28,9 @@ import numpy as np
 
 FILTER_SLACK = 1e-3
 """m: the float32 filter stages keep pairs up to this much farther than the exact threshold."""
+
+GROUPS = 8
+"""Candidate blocks of stage 1 (at least 16 candidates each)."""
 
 
 def disk_model(length, width, n: int = 3, *, pedestrian: bool = False):
@@ -72,36 +76,40 @@ def check(
     reach = a_e + ego_radius + tracks.bound_radius + margin  # (M,)
     if ego_cos is None or ego_sin is None:
         ego_cos, ego_sin = np.cos(eyaw), np.sin(eyaw)
-    # (K, N) float32 copies about a local origin: rows of a step gather contiguously.
+    # Candidates in G blocks of B, sorted by their final x then y (nearby candidates share a block),
+    # as (K, G*B) float32 copies about a local origin (rows of a step gather contiguously).
+    G = max(1, min(GROUPS, N // 16))
+    B = -(-N // G)
     ox, oy = float(ex[0, 0]), float(ey[0, 0])
-    exT = (ex.T - ox).astype(f32)
-    eyT = (ey.T - oy).astype(f32)
-    # Stage 1: (track, step) pairs within reach of the step's union box of candidates.
+    order = np.lexsort((ey[:, -1], ex[:, -1]))
+    if G * B > N:
+        order = np.concatenate([order, np.full(G * B - N, order[-1])])
+    exT = (ex[order].T - ox).astype(f32)  # (K, G*B)
+    eyT = (ey[order].T - oy).astype(f32)
+    exG, eyG = exT.reshape(K, G, B), eyT.reshape(K, G, B)
+    # Stage 1: (track, block, step) triples within reach of the block's box at that step.
     tx, ty = tracks.x - ox, tracks.y - oy  # (M, K)
-    rm = reach[:, None] + FILTER_SLACK
-    pair = (
-        (tx + rm >= exT.min(axis=1))
-        & (tx - rm <= exT.max(axis=1))
-        & (ty + rm >= eyT.min(axis=1))
-        & (ty - rm <= eyT.max(axis=1))
-    )
-    pm, pk = np.nonzero(pair)
+    rm = (reach + FILTER_SLACK)[:, None, None]
+    bx0, bx1 = exG.min(axis=2).T, exG.max(axis=2).T  # (G, K)
+    by0, by1 = eyG.min(axis=2).T, eyG.max(axis=2).T
+    txm, tym = tx[:, None, :], ty[:, None, :]
+    pair = (txm + rm >= bx0) & (txm - rm <= bx1) & (tym + rm >= by0) & (tym - rm <= by1)  # (M, G, K)
+    pm, pg, pk = np.nonzero(pair)
     if pm.size == 0:
         return hit
-    # Stage 2: slabs in each pair's obstacle frame, (pairs, candidates) at once.
+    # Stage 2: slabs in each triple's obstacle frame, (triples, block members) at once.
     co = tracks.cos_yaw[pm, pk].astype(f32)[:, None]
     so = tracks.sin_yaw[pm, pk].astype(f32)[:, None]
-    dx = exT[pk]
+    dx = exG[pk, pg]
     dx -= tx[pm, pk].astype(f32)[:, None]
-    dy = eyT[pk]
+    dy = eyG[pk, pg]
     dy -= ty[pm, pk].astype(f32)[:, None]
-    ce = ego_cos.T.astype(f32)[pk]
-    se = ego_sin.T.astype(f32)[pk]
+    ce = ego_cos[order].T.astype(f32).reshape(K, G, B)[pk, pg]
+    se = ego_sin[order].T.astype(f32).reshape(K, G, B)[pk, pg]
     rsum = ego_radius + tracks.disk_radius[pm] + margin  # (R,)
     lim = (rsum + FILTER_SLACK).astype(f32)[:, None]
     a_o = (tracks.bound_radius - tracks.disk_radius)[pm].astype(f32)[:, None]
     ae = f32(a_e)
-    # across the obstacle's axis: |w| - a_e |sin psi| < rsum
     w = dy * co
     w -= dx * so
     np.abs(w, out=w)
@@ -111,7 +119,6 @@ def check(
     sps *= ae
     w -= sps
     keep = w < lim
-    # along it: |u| - a_e |cos psi| - a_o < rsum
     u = dx * co
     u += dy * so
     np.abs(u, out=u)
@@ -125,9 +132,9 @@ def check(
     q = np.flatnonzero(keep)
     if q.size == 0:
         return hit
+    r = q // B
+    qn = order[pg[r] * B + (q - r * B)]
     # Stage 3: exact disk pairs (eq. 13) in float64, in the obstacle's frame.
-    r = q // N
-    qn = q - r * N
     qk, qm = pk[r], pm[r]
     flat = qn * K + qk
     tflat = qm * K + qk

@@ -70,6 +70,7 @@ def build_tracks(obstacles: list[Obstacle], t_grid: np.ndarray, *, p_min: float,
     """Resample every obstacle's hypotheses (or its constant-velocity motion) onto t_grid."""
     K = t_grid.size
     xs, ys, yaws, owner, prob, lens, wids, kinds = [], [], [], [], [], [], [], []
+    cv_rows, cv = [], []
     for i, ob in enumerate(obstacles):
         v = 0.0 if ob.kind == "static" else ob.v
         if ob.predictions:
@@ -82,10 +83,12 @@ def build_tracks(obstacles: list[Obstacle], t_grid: np.ndarray, *, p_min: float,
                 yaws.append(yaw)
                 owner.append(i)
                 prob.append(w)
-        else:
-            xs.append(ob.x + v * np.cos(ob.yaw) * t_grid)
-            ys.append(ob.y + v * np.sin(ob.yaw) * t_grid)
-            yaws.append(np.full(K, ob.yaw))
+        else:  # constant velocity: all such tracks are computed at once below
+            cv_rows.append(len(xs))
+            cv.append((ob.x, ob.y, ob.yaw, v))
+            xs.append(None)
+            ys.append(None)
+            yaws.append(None)
             owner.append(i)
             prob.append(1.0)
         n_new = len(xs) - len(lens)
@@ -129,10 +132,20 @@ def build_tracks(obstacles: list[Obstacle], t_grid: np.ndarray, *, p_min: float,
     spacing = offsets[:, 1] - offsets[:, 0] if offsets.shape[1] > 1 else np.ones(M)
     spacing = np.where(n_disks > 1, spacing, 1.0)
     prob_a = np.asarray(prob)
-    yaw_a = np.vstack(yaws)
+    x_a, y_a, yaw_a = (np.empty((M, K)) for _ in range(3))
+    pred_rows = [j for j, q in enumerate(xs) if q is not None]
+    if pred_rows:
+        x_a[pred_rows] = [xs[j] for j in pred_rows]
+        y_a[pred_rows] = [ys[j] for j in pred_rows]
+        yaw_a[pred_rows] = [yaws[j] for j in pred_rows]
+    if cv_rows:
+        ox, oy, oyaw, ov = np.asarray(cv, dtype=float).T
+        x_a[cv_rows] = ox[:, None] + (ov * np.cos(oyaw))[:, None] * t_grid
+        y_a[cv_rows] = oy[:, None] + (ov * np.sin(oyaw))[:, None] * t_grid
+        yaw_a[cv_rows] = oyaw[:, None]
     return Tracks(
-        x=np.vstack(xs),
-        y=np.vstack(ys),
+        x=x_a,
+        y=y_a,
         yaw=yaw_a,
         cos_yaw=np.cos(yaw_a),
         sin_yaw=np.sin(yaw_a),

@@ -194,7 +194,7 @@ class _Context:
         # Same-direction (or stopped) tracks: candidates for lead and gap rules; oncoming and
         # crossing ones are left to the collision check.
         s0 = np.where(np.isfinite(self.track_s[:, 0]), self.track_s[:, 0], 0.0)
-        rh = self.ref.sample(s0)[2]
+        rh = self.ref.heading_at(s0)
         speed0 = np.hypot(tr.x[:, 1] - tr.x[:, 0], tr.y[:, 1] - tr.y[:, 0]) / self.dt
         self.track_along = np.isfinite(self.track_s[:, 0]) & ((speed0 <= 0.5) | (np.cos(tr.yaw[:, 0] - rh) >= 0.5))
 
@@ -462,7 +462,10 @@ class _Context:
             return {}
         owner = tr.obstacle[tr.hard]
         starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
-        per_obstacle = np.logical_or.reduceat(hits[:, tr.hard], starts, axis=1).sum(axis=0)
+        hard_hits = hits[:, tr.hard]
+        if starts.size < owner.size:  # some obstacle has several hard hypotheses
+            hard_hits = np.logical_or.reduceat(hard_hits, starts, axis=1)
+        per_obstacle = np.count_nonzero(hard_hits, axis=0)
         return {f"collision:{tr.ids[int(owner[j])]}": int(c) for j, c in zip(starts, per_obstacle, strict=True) if c}
 
     def _trajectory(self, x, y, yaw, v, a, kappa) -> Trajectory:

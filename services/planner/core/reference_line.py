@@ -260,6 +260,10 @@ class ReferenceLine:
         x, y, h, _, _, k, dk = self.sample_frame(s)
         return x, y, h, k, dk
 
+    def heading_at(self, s):
+        """The heading column of `sample` alone (table interpolation)."""
+        return self._table.sample_frame(np.asarray(s, dtype=float), (2,))[0]
+
     def sample_frame(self, s):
         """As `sample`, plus cos and sin of the heading (interpolated, so no trigonometry per point)."""
         return self._table.sample_frame(np.asarray(s, dtype=float))

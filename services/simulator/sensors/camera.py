@@ -313,6 +313,7 @@ class Camera:
         self.statics = statics
         self._background = self._make_background()
         self._lights_cache: tuple[int, LightSet] | None = None
+        self._lights_owner = np.zeros(0, dtype=np.int64)
 
     # --- geometry --------------------------------------------------------------------------------
 
@@ -568,6 +569,17 @@ class Camera:
         ls = self._lights_cache[1]
         state = np.asarray(lc.state)
         return LightSet(ls.x, ls.y, ls.approach, state[self._lights_owner] if len(state) else ls.state)
+
+    @property
+    def lights_owner(self) -> np.ndarray:
+        """Per head of the last :meth:`lights_of`: the index of its light in the World's LightController."""
+        return self._lights_owner
+
+    def camera_centre(self, pose: tuple[float, float, float]) -> tuple[float, float]:
+        """Map (x, y) of the camera's optical centre for the ego body pose."""
+        r, t = self.extrinsics_of(pose)
+        c = -r.T @ t
+        return float(c[0]), float(c[1])
 
     def render_world(self, world, pose: tuple[float, float, float] | None = None) -> np.ndarray:
         """A frame of a :class:`~services.simulator.world.World` at its current tick (ego excluded)."""

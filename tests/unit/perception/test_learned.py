@@ -15,6 +15,8 @@ from services.perception.learned.pillars import FEATURES, Grid, voxelise
 from services.perception.learned.targets import encode
 from services.perception.learned.train import Frame, step
 
+torch.set_num_threads(1)  # the machine's cores are shared; more threads only spin
+
 TINY = ModelConfig(grid=Grid(extent=12.8, pillar=0.4), pfn_channels=8, channels=(8, 16, 16), head_channels=8)
 
 
@@ -132,7 +134,7 @@ def test_shipped_weights_find_a_car_15_m_ahead_in_a_simulated_sweep():
     best = min(found, key=lambda d: math.hypot(d.x - 15.0, d.y))
     assert math.hypot(best.x - 15.0, best.y) < 0.5
     assert abs((best.yaw + 0.5 * math.pi) % math.pi - 0.5 * math.pi) < 0.2
-    assert best.confidence > 0.3 and best.points > 50
+    assert best.confidence > 0.3 and best.points > 20
 
 
 def test_two_training_steps_reduce_the_loss():
@@ -161,7 +163,7 @@ def test_missing_weights_fail_at_start_with_a_clear_message(tmp_path):
     from services.perception.detector import DetectorConfig
     from services.perception.pipeline import Perception
 
-    with pytest.raises(weights.WeightsError, match="not found.*none.npz|none.npz.*not found"):
+    with pytest.raises(weights.WeightsError, match=r"not found: .*none\.npz"):
         Perception(DetectorConfig(kind="learned", weights=str(tmp_path / "none.npz")))
     with pytest.raises(ValueError, match="kind"):
         Perception(DetectorConfig(kind="magic"))

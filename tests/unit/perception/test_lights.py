@@ -203,3 +203,18 @@ def test_far_side_head_is_in_view_at_the_stop_line(world, camera):
     near_roi, _ = housing_roi(nx, ny, pose, camera.K, m, 1280, 720, SignalModel())
     far_roi, _ = housing_roi(fx, fy, pose, camera.K, m, 1280, 720, SignalModel())
     assert near_roi is None and far_roi is not None
+
+
+def test_refine_roi_recentres_on_the_dark_housing():
+    from services.perception.lights.recognizer import refine_roi
+
+    img = np.full((200, 300, 3), 180, np.uint8)
+    img[80:120, 150:165] = 35  # the housing: 15 x 40 px, near-black
+    img[85:95, 153:162] = (255, 35, 25)  # a lit lamp inside it
+    projected = (120, 70, 150, 110)  # the projection, shifted 22 px left by a pose error
+    roi = refine_roi(img, projected, 40.0, 30.0, SignalModel())
+    u0, v0, u1, v1 = roi
+    assert u0 < 150 and u1 > 165 and v0 < 80 and v1 > 120
+    assert abs(0.5 * (u0 + u1) - 157.5) <= 1.0 and abs(0.5 * (v0 + v1) - 100) <= 1.0
+    # No blob of the expected size (here: expecting 100 px tall): the projected ROI stays.
+    assert refine_roi(img, projected, 100.0, 30.0, SignalModel()) == projected

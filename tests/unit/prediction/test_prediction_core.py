@@ -152,7 +152,7 @@ def test_stopped_vehicle(graph01, predictor01, frame):
     node = int(g.lane_first[0] + 2)
     car = Actor(id="c", kind="vehicle", x=float(g.x[node]), y=float(g.y[node]), yaw=float(g.heading[node]), v=0.1)
     preds = predictor01.predict(frame(car))["c"]
-    assert [p.probability for p in preds] == [0.9, 0.1]
+    assert [p.probability for p in preds] == [0.95, 0.05]
     assert set(preds[0].x) == {car.x} and set(preds[0].y) == {car.y}
     moved = math.hypot(preds[1].x[-1] - car.x, preds[1].y[-1] - car.y)
     assert moved > 5.0
