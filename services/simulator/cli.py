@@ -31,7 +31,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "--agent", choices=("planner", "baseline", "both"), default="planner" if name == "sim" else "both"
         )
         q.add_argument("--in-process", action="store_true", help="run without the bus (same cores, no processes)")
-        q.add_argument("--prediction", action="store_true", help="feed the map-based predictor (in process only)")
+        q.add_argument(
+            "--constant-velocity",
+            dest="prediction",
+            action="store_false",
+            help="predict obstacles at constant velocity (default: the map-based prediction, in process or as a service)",
+        )
         q.add_argument(
             "--ground-truth-ego",
             dest="localization",

@@ -68,9 +68,11 @@ def run_on_bus(
     *,
     record=None,
     localization: bool = True,
+    prediction: bool = True,
 ) -> Metrics:
     """One run as real processes on the router at `endpoint`: a simulator and a pipeline on a new session,
-    plus (`localization`, default) the localization service, whose estimate the pipeline drives on.
+    plus (`localization`, default) the localization service, whose estimate the pipeline drives on, and
+    (`prediction`, default) the prediction service, whose hypotheses the pipeline uses while fresh.
 
     `record` = (mcap path, LivelinessWatch of the router): a recorder captures the whole session first.
     """
@@ -124,6 +126,12 @@ def run_on_bus(
                 f"localization-{sid}",
                 paas_command("localization", "--session", sid, "--connect", endpoint, "--log-level", "warning"),
             )
+        pred = None
+        if prediction:
+            pred = ServiceProcess(
+                f"prediction-{sid}",
+                paas_command("prediction", "--session", sid, "--connect", endpoint, "--log-level", "warning"),
+            )
         pipe = ServiceProcess(
             f"pipeline-{sid}",
             paas_command(
@@ -149,6 +157,8 @@ def run_on_bus(
             sim.stop()
             if loc is not None:
                 loc.stop()
+            if pred is not None:
+                pred.stop()
             if recorder is not None:
                 recorder.stop()  # SIGTERM: the recorder writes the MCAP summary
                 recorder.cleanup()
@@ -159,6 +169,8 @@ def run_on_bus(
         pipe.cleanup()
         if loc is not None:
             loc.cleanup()
+        if pred is not None:
+            pred.cleanup()
         return metrics
 
 
@@ -189,6 +201,7 @@ def evaluate(
                             agent,
                             timeout=scenario.timeout * 10 + 60,
                             localization=localization,
+                            prediction=prediction,
                         )
                     results[agent].append(m)
                     done += 1
@@ -217,9 +230,6 @@ def rtf_table(metrics: list[Metrics]) -> str:
 def main(args: argparse.Namespace) -> int:
     runs = [(p, sc, args.seeds or list(sc.seeds)) for p, sc in resolve(list(args.scenarios))]
     agents = ["planner", "baseline"] if args.agent == "both" else [args.agent]
-    if args.prediction and not args.in_process:
-        print("--prediction needs --in-process (no prediction service on the bus yet)", file=sys.stderr)
-        return 2
     localization = getattr(args, "localization", True)
     results = evaluate(runs, agents, in_process=args.in_process, prediction=args.prediction, localization=localization)
     for agent, metrics in results.items():

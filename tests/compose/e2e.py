@@ -170,6 +170,8 @@ def up_one_scenario(out: Path, scenario: str, *, planners: int = 1, timeout: flo
     # lockstep: the simulator waits for each answer, so a longer planner timeout changes no result, it only
     # keeps a loaded CI machine (containers on 2 shared cores) from turning slow replies into safe stops
     env = dict(os.environ, PAAS_OUT=str(out), PAAS_SESSION=session, PAAS_SCENARIO=scenario, PAAS_PLANNER_TIMEOUT="1.0")
+    # vfs copies the whole image per container (torch makes it large): give the Docker API time on a busy host.
+    env.setdefault("COMPOSE_HTTP_TIMEOUT", "600")
     cap = _speed_cap(REPO, scenario)
     if cap is not None:
         env["PAAS_SPEED_CAP"] = f"{cap:g}"
