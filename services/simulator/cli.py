@@ -17,6 +17,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--realtime", action="store_true", help="real-time mode instead of lockstep")
     p.add_argument("--agent-deadline", type=float, dest="agent_deadline_s", help="lockstep deadline, s (0: none)")
     p.add_argument("--results", help="write the final metrics as JSON here")
+    p.add_argument("--lidar", action="store_true", default=None, help="publish LiDAR sweeps (10 Hz)")
+    p.add_argument("--camera", action="store_true", default=None, help="publish front-camera images (10 Hz)")
     cli_args.add_service_args(p, SERVICE)
     p.set_defaults(func=_run_service)
 
@@ -60,6 +62,8 @@ def _run_service(args: argparse.Namespace) -> int:
         "seed",
         "agent_deadline_s",
         "results",
+        "lidar",
+        "camera",
         lockstep=False if args.realtime else None,
     )
 

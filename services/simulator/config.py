@@ -41,4 +41,10 @@ class SimulatorConfig:
     realtime_factor: float = field(default=1.0, metadata=about("real-time mode: sim seconds per wall second", positive))
     metrics_period_s: float = field(default=1.0, metadata=about("sim seconds between running metrics", positive))
     results: str = field(default="", metadata=about("write the final metrics as JSON to this file (empty: don't)"))
+    lidar: bool = field(
+        default=False, metadata=about("publish LiDAR sweeps (32 channels, 10 Hz, ~0.7 MB each) on session_lidar")
+    )
+    camera: bool = field(
+        default=False, metadata=about("publish front-camera images (1280x720 JPEG, 10 Hz) on session_camera")
+    )
     log_level: LogLevel = field(default="info", metadata=about("log level"))

@@ -70,6 +70,35 @@ def _wait_for_agent(rt: bus.ServiceRuntime, service: str, timeout: float) -> boo
     return False
 
 
+def _perception_sensors(run: SimRun, rt: bus.ServiceRuntime, config: SimulatorConfig) -> list:
+    """(every k ticks, publish()) for the LiDAR and the camera when the config asks for them."""
+    out = []
+    sid, world = run.session, run.world
+    if config.lidar:
+        from services.simulator.sensors.lidar import Lidar, LidarConfig
+        from services.simulator.world.buildings import statics_for
+
+        lidar = Lidar(LidarConfig(), statics_for(world.roadmap), seed=run.seed)
+        pub = rt.publisher(keys.session_lidar(sid), block=True)
+
+        def sweep() -> None:
+            scan = lidar.scan_world(world)
+            pub.put(lidar.sweep_message(scan, session=sid, tick=world.tick, stamp_end=world.time))
+
+        out.append((max(1, round(lidar.config.period / DT)), sweep))
+    if config.camera:
+        from services.simulator.sensors.camera import camera_for
+
+        cam = camera_for(world)
+        cam_pub = rt.publisher(keys.session_camera(sid), block=True)
+
+        def image() -> None:
+            cam_pub.put(cam.image_message(cam.render_world(world), session=sid, tick=world.tick, stamp=world.time))
+
+        out.append((max(1, round(cam.config.period / DT)), image))
+    return out
+
+
 def run_session(run: SimRun, rt: bus.ServiceRuntime, config: SimulatorConfig) -> Metrics:
     """Serve and step `run` until the route ends or a stop is requested; returns the final metrics."""
     sid = run.session
@@ -89,6 +118,7 @@ def run_session(run: SimRun, rt: bus.ServiceRuntime, config: SimulatorConfig) ->
         ImuSample: rt.publisher(keys.session_imu(sid), block=True),
     }
     metrics_pub = rt.publisher(keys.session_metrics(sid), block=True)
+    sensors = _perception_sensors(run, rt, config)
     rt.publisher(keys.session_route(sid), block=True).put(run.route)
     box = CommandBox()
     rt.subscribe(keys.session_agent_trajectory(sid), AgentCommand, box.put)
@@ -107,6 +137,9 @@ def run_session(run: SimRun, rt: bus.ServiceRuntime, config: SimulatorConfig) ->
         truth.put(run.ground_truth())
         for m in run.navigation():  # GNSS, speedometer, then IMU: an estimate follows each IMU sample
             nav_pubs[type(m)].put(m)
+        for every_k, publish in sensors:
+            if k % every_k == 0:
+                publish()
         if config.lockstep:
             command = box.wait_for(k, deadline)
             late = command is None

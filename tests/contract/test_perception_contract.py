@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import base64
+import contextlib
+import itertools
 import json
 import math
 import queue
+import time
 
 import jsonschema
 import msgpack
@@ -90,3 +93,70 @@ def test_sweeps_in_tracks_out_and_bad_sweeps_answered_with_errors():
     assert o["kind"] == "vehicle" and o["hits"] == 6
     assert math.hypot(o["x"] - car[0], o["y"] - car[1]) < 0.6
     assert o["v"] == pytest.approx(6.0, abs=1.5) and len(o["covariance"]) == 25
+
+
+@pytest.mark.contract
+@pytest.mark.timeout(150)
+def test_simulator_lidar_feeds_the_perception_service_in_closed_loop():
+    """`paas simulator --lidar` publishes sweeps of its world; `paas perception` tracks its NPCs from them."""
+    from schemas.perception import LidarSweep, TrackedObjects, decode_points
+
+    sid = "perc-sim"
+    with running_services(planners=1) as stack:
+        sess = stack.session
+        sweeps: queue.Queue = queue.Queue()
+        tracks: queue.Queue = queue.Queue()
+        subs = [
+            sess.declare_subscriber(keys.session_lidar(sid), lambda smp: sweeps.put(smp.payload.to_bytes())),
+            sess.declare_subscriber(keys.session_tracks(sid), lambda smp: tracks.put(smp.payload.to_bytes())),
+        ]
+        procs = [
+            ServiceProcess(
+                "perception-sim",
+                paas_command("perception", "--session", sid, "--connect", stack.endpoint, "--instance", "perc-s"),
+            )
+        ]
+        try:
+            stack.watch.wait_for(keys.alive("perception", "perc-s"), timeout=30.0, proc=procs[0])
+            procs.append(
+                ServiceProcess(
+                    "pipeline-sim",
+                    paas_command(
+                        "pipeline", "--session", sid, "--connect", stack.endpoint, "--ego-source", "ground_truth"
+                    ),
+                )
+            )
+            procs.append(
+                ServiceProcess(
+                    "simulator-lidar",
+                    paas_command(
+                        "simulator",
+                        "--scenario",
+                        "scenarios/red_light_queue.yaml",
+                        "--session",
+                        sid,
+                        "--connect",
+                        stack.endpoint,
+                        "--lidar",
+                    ),
+                )
+            )
+            got_sweeps, got_tracks = [], []
+            deadline = time.monotonic() + 90.0
+            while time.monotonic() < deadline and (len(got_sweeps) < 10 or not any(got_tracks)):
+                with contextlib.suppress(queue.Empty):
+                    got_sweeps.append(bus.decode(sweeps.get(timeout=0.5), LidarSweep))
+                while not tracks.empty():
+                    msg = bus.decode(tracks.get(), TrackedObjects)
+                    got_tracks.append([o for o in msg.objects if o.kind == "vehicle"])
+        finally:
+            for p in reversed(procs):
+                p.stop()
+            for sub in subs:
+                sub.undeclare()
+    assert len(got_sweeps) >= 10, "the simulator publishes a sweep every 0.1 s of sim time"
+    ticks = [s.tick for s in got_sweeps]
+    assert all(b - a == 2 for a, b in itertools.pairwise(ticks)), ticks[:12]
+    pts = decode_points(got_sweeps[-1])
+    assert pts.shape == (got_sweeps[-1].count, 4) and got_sweeps[-1].count > 10_000
+    assert any(got_tracks), "the perception service tracks the scenario's vehicles from the simulated sweeps"
