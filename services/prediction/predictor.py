@@ -405,8 +405,32 @@ class Predictor:
                 np.array(holding, bool),
                 np.array(yielding, bool),
             )
-        xs, ys, yaws = pure_pursuit(
-            X, Y, np.array(x0), np.array(y0), np.array(yaw0), v0a, a0a, n, dt, spacing=g.step, speeds=speeds
-        )
+        if speeds is not None and n % 2 == 0 and n >= 2:
+            # Pure pursuit at twice the output step (half the per-step numpy calls), then linear
+            # interpolation back to dt: the paths are smooth at 0.2 s (yaw interpolated unwrapped).
+            xc, yc, yawc = pure_pursuit(
+                X,
+                Y,
+                np.array(x0),
+                np.array(y0),
+                np.array(yaw0),
+                v0a,
+                a0a,
+                n // 2,
+                2 * dt,
+                spacing=g.step,
+                speeds=speeds[:, ::2],
+            )
+            xs, ys, yaws = np.empty((len(rows), n + 1)), np.empty((len(rows), n + 1)), np.empty((len(rows), n + 1))
+            uy = np.unwrap(yawc, axis=1)
+            for fine, coarse in ((xs, xc), (ys, yc), (yaws, uy)):
+                fine[:, ::2] = coarse
+                fine[:, 1::2] = 0.5 * (coarse[:, :-1] + coarse[:, 1:])
+            yaws = np.angle(np.exp(1j * yaws))
+            yaws[:, 0] = np.array(yaw0)
+        else:
+            xs, ys, yaws = pure_pursuit(
+                X, Y, np.array(x0), np.array(y0), np.array(yaw0), v0a, a0a, n, dt, spacing=g.step, speeds=speeds
+            )
         for i, (aid, p) in enumerate(rows):
             out[aid].append(Prediction(probability=p, dt=dt, x=xs[i].tolist(), y=ys[i].tolist(), yaw=yaws[i].tolist()))
