@@ -22,7 +22,7 @@ from mcap.reader import make_reader
 
 from paas.maps.towns import maps_dir
 from schemas.planner import PlanReply, PlanRequest
-from schemas.session import GroundTruth
+from schemas.session import GroundTruth, PredictionSet
 from services.recorder.core import message_type_of, read_messages
 from services.recorder.render import bgr
 from services.recorder.scene import EGO_COLOR, RED
@@ -98,6 +98,7 @@ def test_export_writes_foxglove_schemas_with_one_message_per_source_frame(record
     assert done.returncode == 0, done.stderr[-3000:]
     truths, requests = _messages(recording, GroundTruth), _messages(recording, PlanRequest)
     replies = _messages(recording, PlanReply)
+    prediction_sets = _messages(recording, PredictionSet)
     with open(out, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
@@ -118,7 +119,8 @@ def test_export_writes_foxglove_schemas_with_one_message_per_source_frame(record
         "/traffic_lights": len(truths),
         "/tf": len(truths),
         "/reference_path": len(requests),
-        "/predictions": len(requests),  # no prediction service in this run: the requests' hypotheses
+        # the prediction service's sets when it ran (the default), else the requests' hypotheses
+        "/predictions": len(prediction_sets) or len(requests),
         "/planner/candidates": len(replies),
         "/planner/trajectory": len(replies),
     }
