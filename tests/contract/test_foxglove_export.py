@@ -28,6 +28,7 @@ from services.recorder.render import bgr
 from services.recorder.scene import EGO_COLOR, RED
 from tests.contract.test_replay import recorded_scenario
 from tests.support.processes import REPO, Router, ServiceProcess, ServiceSet, free_port, paas_command
+from tests.support.protobuf import fields as pb_fields
 
 pytestmark = [
     pytest.mark.contract,
@@ -49,41 +50,10 @@ def _messages(path: Path, message_type: type) -> list:
     return out
 
 
-def _pb(buf: bytes) -> dict[int, list]:
-    """Protobuf wire format -> {field number: [values]} (enough to count a SceneEntity's primitives)."""
-    out: dict[int, list] = {}
-    i = 0
-
-    def varint() -> int:
-        nonlocal i
-        shift = value = 0
-        while True:
-            b = buf[i]
-            i += 1
-            value |= (b & 0x7F) << shift
-            shift += 7
-            if not b & 0x80:
-                return value
-
-    while i < len(buf):
-        tag = varint()
-        num, wire = tag >> 3, tag & 7
-        if wire == 0:
-            value: int | bytes = varint()
-        elif wire == 2:
-            n = varint()
-            value, i = buf[i : i + n], i + n
-        else:
-            n = 8 if wire == 1 else 4
-            value, i = buf[i : i + n], i + n
-        out.setdefault(num, []).append(value)
-    return out
-
-
 def _entity(scene_update: bytes) -> dict[int, list]:
     """The one SceneEntity (field 2 of SceneUpdate) of a layer's message."""
-    (entity,) = _pb(scene_update)[2]
-    return _pb(entity)
+    (entity,) = pb_fields(scene_update)[2]
+    return pb_fields(entity)
 
 
 CUBES, LINES = 8, 11  # SceneEntity field numbers (foxglove.SceneEntity)

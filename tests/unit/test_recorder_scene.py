@@ -40,6 +40,7 @@ from services.recorder.scene import (
     polyline_segments,
     speed_colors,
 )
+from tests.support.protobuf import fields as pb_fields
 
 SID = "scene-test"
 
@@ -184,48 +185,15 @@ def test_foxglove_scene_update_holds_the_layers_primitives() -> None:
     items = SessionScene().feed(keys.session_ground_truth(SID), bus.encode(_gt()), 5_000_000_123)
     (actors,) = layers_named(items, "actors")
     data = fs.scene_update(actors).encode()
-    entity = _pb_fields(_pb_fields(data)[2][0])
+    entity = pb_fields(pb_fields(data)[2][0])
     assert entity[3] == [b"actors"] and entity[2] == [fs.MAP_FRAME.encode()]
     assert len(entity[8]) == 3  # SceneEntity.cubes: ego + two actors
-    stamp = _pb_fields(entity[1][0])
+    stamp = pb_fields(entity[1][0])
     assert stamp == {1: [5], 2: [123]}
     (lights,) = layers_named(items, "traffic_lights")
-    entity = _pb_fields(_pb_fields(fs.scene_update(lights).encode())[2][0])
+    entity = pb_fields(pb_fields(fs.scene_update(lights).encode())[2][0])
     assert len(entity[10]) == 1 and len(entity[11]) == 1  # one cylinder, one stop line
     assert fs.scene_update(Layer("x", 0)).encode()  # an empty layer still clears the entity
-
-
-def _pb_fields(buf: bytes) -> dict[int, list]:
-    """Protobuf wire format -> {field number: [values]} (varints as int, length-delimited as bytes)."""
-    out: dict[int, list] = {}
-    i = 0
-
-    def varint() -> int:
-        nonlocal i
-        shift = value = 0
-        while True:
-            b = buf[i]
-            i += 1
-            value |= (b & 0x7F) << shift
-            shift += 7
-            if not b & 0x80:
-                return value
-
-    while i < len(buf):
-        tag = varint()
-        num, wire = tag >> 3, tag & 7
-        if wire == 0:
-            value: int | bytes = varint()
-        elif wire == 2:
-            n = varint()
-            value, i = buf[i : i + n], i + n
-        elif wire in (1, 5):
-            n = 8 if wire == 1 else 4
-            value, i = buf[i : i + n], i + n
-        else:
-            raise ValueError(f"wire type {wire}")
-        out.setdefault(num, []).append(value)
-    return out
 
 
 def test_lidar_sweep_becomes_map_frame_points() -> None:
@@ -244,7 +212,7 @@ def test_lidar_sweep_becomes_map_frame_points() -> None:
     assert isinstance(cloud, Cloud) and cloud.name == "lidar"
     np.testing.assert_allclose(cloud.xyz, [[10.0, 6.0, 1.9], [8.0, 5.0, 0.0]], atol=1e-6)
     np.testing.assert_allclose(cloud.intensity, [0.5, 0.1], atol=1e-6)
-    pc = _pb_fields(fs.point_cloud(cloud).encode())
+    pc = pb_fields(fs.point_cloud(cloud).encode())
     assert pc[4] == [(16).to_bytes(4, "little")]  # PointCloud.point_stride (fixed32)
     assert len(pc[6][0]) == 2 * 16  # PointCloud.data: x, y, z, intensity as float32
     bad = msgspec.structs.replace(sweep, count=3)
