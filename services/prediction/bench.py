@@ -2,7 +2,10 @@
 
 ``bench()`` places ``vehicles`` vehicles on random dense-graph nodes (random speeds 0-15 m/s,
 10 % stopped) and ``pedestrians`` walkers near them, then times ``Predictor.predict`` over
-``repeats`` calls (after one warm-up) and returns the timings in ms.
+``repeats`` calls (after one warm-up) and returns the timings in ms: wall time
+(``time.perf_counter``) and CPU time of this process (``time.process_time``: on a shared machine
+the wall time also counts the time other processes held the cores).  Target (issue #4): median
+<= 5 ms for 50 vehicles + 50 pedestrians on the 2-core reference machine.
 """
 
 from __future__ import annotations
@@ -56,13 +59,17 @@ def bench(
     build_ms = (time.perf_counter() - t0) * 1e3
     gt = make_frame(predictor, vehicles, pedestrians)
     predictor.predict(gt)
-    times = []
+    times, cpu = [], []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         predictor.predict(gt)
+        cpu.append((time.process_time() - c) * 1e3)
         times.append((time.perf_counter() - t) * 1e3)
     return {
         "map": str(map_path),
+        "vehicles": vehicles,
+        "pedestrians": pedestrians,
+        "repeats": repeats,
         "nodes": predictor.graph.n_nodes,
         "edges": predictor.graph.n_edges,
         "from_cache": predictor.graph.from_cache,
@@ -70,9 +77,22 @@ def bench(
         "median_ms": float(np.median(times)),
         "p90_ms": float(np.percentile(times, 90)),
         "max_ms": float(np.max(times)),
+        "min_ms": float(np.min(times)),
+        "cpu_median_ms": float(np.median(cpu)),
+        "cpu_p90_ms": float(np.percentile(cpu, 90)),
         "stats": dict(predictor.stats),
     }
 
 
+def format_bench(r: dict) -> str:
+    """One line of :func:`bench` results."""
+    return (
+        f"synthetic frame ({r['vehicles']} vehicles + {r['pedestrians']} pedestrians, Town01, {r['repeats']} calls):"
+        f" wall median {r['median_ms']:.2f} ms, p90 {r['p90_ms']:.2f}, min {r['min_ms']:.2f};"
+        f" CPU median {r['cpu_median_ms']:.2f} ms, p90 {r['cpu_p90_ms']:.2f}"
+        f" ({r['stats'].get('hypotheses', 0)} hypotheses)"
+    )
+
+
 if __name__ == "__main__":
-    print(bench())
+    print(format_bench(bench()))

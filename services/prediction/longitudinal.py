@@ -24,7 +24,8 @@ another lane) still shows in the observed acceleration: the difference between i
 first-step acceleration is kept as a residual that decays over ``residual_tau``.  The driver
 parameters are unknown to an observer: they take the middle of plausible ranges (the defaults below).
 
-Everything is vectorised over hypotheses; the only loop is over the ``n`` time steps.
+Everything is vectorised over hypotheses; the only loop is over the ``n`` time steps (the look-ups
+of the loop use padded flat arrays, so a step is a fixed handful of numpy calls).
 """
 
 from __future__ import annotations
@@ -122,8 +123,6 @@ def idm_profiles(
     h, m = S.shape
     v = np.maximum(np.asarray(v0, float), 0.0).copy()
     s = np.zeros(h)
-    out_v, out_s = np.empty((h, n + 1)), np.empty((h, n + 1))
-    out_v[:, 0], out_s[:, 0] = v, s
     sq = 2.0 * np.sqrt(p.a_max * p.b)
     finite = np.isfinite(S)
     # desired(s)^2 = min over nodes j ahead of vt_j^2 + 2 b (S_j - s): a reverse running minimum of
@@ -133,9 +132,25 @@ def idm_profiles(
     here = np.where(finite, vt * vt, INF)
     top = float(np.max(np.where(finite, S, 0.0))) + 1.0
     span = top + 1.0
-    flat = (np.where(finite, S, top) + span * np.arange(h)[:, None]).ravel()
     rows = np.arange(h)
-    Qf, here_f = Q.ravel(), here.ravel()
+    # Rows of the flat search array: a front pad, the nodes (non-finite ones at ``top``), an end pad;
+    # each row lies in [span r - 0.25, span r + top + 0.5], so a search for s + span r stays in row r,
+    # lands on the end pad (target +inf) past the last node, and index - 1 is the front pad (a copy
+    # of the first node's target) before the first: no clipping in the loop.
+    shift = span * rows
+    flat = np.empty((h, m + 2))
+    flat[:, 0], flat[:, 1 : m + 1], flat[:, m + 1] = (
+        shift - 0.25,
+        np.where(finite, S, top) + shift[:, None],
+        shift + top + 0.5,
+    )
+    flat = flat.ravel()
+    Qf = np.empty((h, m + 2))
+    Qf[:, 0], Qf[:, 1 : m + 1], Qf[:, m + 1] = INF, Q, INF
+    Qf = Qf.ravel()
+    here_f = np.empty((h, m + 2))
+    here_f[:, 0], here_f[:, 1 : m + 1], here_f[:, m + 1] = here[:, 0] if m else INF, here, INF
+    here_f = here_f.ravel()
     # Both leaders as columns, precomputed over time: position ahead of the start and speed; a missing
     # leader stands 1e9 m away (its IDM term vanishes).
     t = dt * np.arange(n)
@@ -146,36 +161,37 @@ def idm_profiles(
     t_cap = np.where(la[:, None] > 0, t_cap, 0.0)
     vl_t = lead_v[:, None] + la[:, None] * t_cap
     lead_pos = lead_gap[:, None] + lead_v[:, None] * t_cap + 0.5 * la[:, None] * t_cap**2 + vl_t * (t - t_cap)
-    s0 = np.array([p.s0, p.s0_stop])
     decay = np.exp(-t / p.residual_tau)
-    gaps = np.empty((h, 2))
-    vls = np.zeros((h, 2))
+    # Per step, both leaders as (h, 2) columns: position ahead of the start, speed (0: the stop line).
+    lead_xy = np.empty((n, h, 2))
+    lead_xy[:, :, 0] = lead_pos.T
+    lead_xy[:, :, 1] = stop_gap
+    lead_vs = np.zeros((n, h, 2))
+    lead_vs[:, :, 0] = vl_t.T
+    s0 = np.array([p.s0, p.s0_stop])
+    twob, hdt = 2.0 * p.b, 0.5 * dt
+    out_v, out_s = np.empty((n + 1, h)), np.empty((n + 1, h))
+    out_v[0], out_s[0] = v, s
     residual = None
     for k in range(n):
-        i = np.searchsorted(flat, np.minimum(s, top) + span * rows) - m * rows
-        base = m * rows
-        ahead = np.where(i < m, Qf[base + np.minimum(i, m - 1)] - 2.0 * p.b * s, INF)
-        desired2 = np.minimum(ahead, here_f[base + np.maximum(i - 1, 0)])
-        desired = np.sqrt(np.maximum(desired2, 0.0))
+        i = flat.searchsorted(np.minimum(s, top) + shift)
+        desired = np.sqrt(np.maximum(np.minimum(Qf[i] - twob * s, here_f[i - 1]), 0.0))
         desired = np.maximum(np.where(desired < INF, desired, v), 0.5)
         free = np.maximum(p.a_max * (1.0 - (v / desired) ** 4), -p.b)
-        gaps[:, 0] = lead_pos[:, k] - s
-        gaps[:, 1] = stop_gap - s
-        vls[:, 0] = vl_t[:, k]
         vc = v[:, None]
-        star = s0 + np.maximum(0.0, vc * p.T + vc * (vc - vls) / sq)
-        inter = np.minimum((-p.a_max * (star / np.maximum(gaps, 0.1)) ** 2).min(axis=1), 0.0)
-        acc = free + inter
+        star = s0 + np.maximum(0.0, vc * p.T + vc * (vc - lead_vs[k]) / sq)
+        inter = -p.a_max * (star / np.maximum(lead_xy[k] - s[:, None], 0.1)) ** 2
+        acc = free + np.minimum(np.minimum(inter[:, 0], inter[:, 1]), 0.0)
         if a0 is not None:
             if residual is None:
                 residual = np.where(np.isfinite(a0), np.asarray(a0, float) - acc, 0.0)
             acc = acc + residual * decay[k]
         acc = np.maximum(acc, -p.emergency_decel)
         v_next = np.maximum(v + acc * dt, 0.0)
-        s = s + 0.5 * (v + v_next) * dt
-        v = v_next
-        out_v[:, k + 1], out_s[:, k + 1] = v, s
-    return out_v, out_s
+        s = s + (v + v_next) * hdt  # = 0.5 (v + v_next) dt exactly (halving is exact)
+        v = out_v[k + 1] = v_next
+        out_s[k + 1] = s
+    return np.ascontiguousarray(out_v.T), np.ascontiguousarray(out_s.T)
 
 
 def lane_curvatures(heading: np.ndarray, s: np.ndarray, lane: np.ndarray, n_lanes: int, window: int = 5) -> np.ndarray:

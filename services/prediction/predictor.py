@@ -21,6 +21,13 @@ stamp, one sample every ``dt`` up to ``horizon``):
 * unknown kinds and non-finite states are skipped with a logged warning.
 
 Nothing raises on bad input; ``stats`` counts what happened in the last call (``totals``: all calls).
+
+Latency (issue #4): a frame is one batch, without per-vehicle Python work: one grid query matches
+every vehicle, :class:`~services.prediction.paths.PathSearch` answers all the path searches from
+cached per-lane search trees, the hypotheses (hold / yield duplicates, stopped vehicles) are built
+with index arrays, and IDM and pure pursuit run once over all hypotheses.  The predictions are
+those of the per-vehicle implementation it replaced, bit for bit (tests/unit/prediction/test_equivalence.py);
+``last_paths`` builds its :class:`BranchPath` lists only when read.
 """
 
 from __future__ import annotations
@@ -28,6 +35,7 @@ from __future__ import annotations
 import logging
 import math
 from collections import Counter
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -37,8 +45,8 @@ from schemas.session import Actor, GroundTruth
 from services.prediction import longitudinal as lon
 from services.prediction.graph import DenseLaneGraph, build_dense_graph
 from services.prediction.matching import NodeMatcher
-from services.prediction.paths import BranchPath, branch_paths
-from services.prediction.rollout import constant_velocity, padded_paths, pure_pursuit, travelled
+from services.prediction.paths import BranchPath, PathBatch, PathSearch, branch_paths
+from services.prediction.rollout import constant_velocity, padded_flat, pure_pursuit, travelled, travelled_many
 
 log = logging.getLogger(__name__)
 
@@ -107,7 +115,8 @@ class Predictor:
                 self.junction_entry_nodes[int(g.lane_first[li])] = True
         self.stats: Counter[str] = Counter()
         self.totals: Counter[str] = Counter()
-        self.last_paths: dict[str, list[BranchPath]] = {}
+        self.last_paths: Mapping[str, list[BranchPath]] = {}
+        self.search = PathSearch(self.graph, turn_weighting=turn_weighting, max_paths=max_hypotheses)
 
     def paths_for(self, node: int, v: float, a: float, horizon: float) -> list[BranchPath]:
         """Branch paths from ``node`` for a vehicle at speed ``v``, acceleration ``a``."""
@@ -134,12 +143,14 @@ class Predictor:
         n = round(horizon / dt)
         vehicles: list[Actor] = []
         cv: list[Actor] = []
-        for actor in gt.actors:
-            try:
-                state = (float(actor.x), float(actor.y), float(actor.yaw), float(actor.v), float(actor.a))
-            except (TypeError, ValueError):
-                state = (math.nan,)
-            if not all(math.isfinite(q) for q in state):
+        actors = gt.actors
+        try:  # one conversion for the whole frame; the per-actor check only when some field is not a number
+            state = np.array([(q.x, q.y, q.yaw, q.v, q.a) for q in actors], float).reshape(-1, 5)
+            finite = np.isfinite(state).all(axis=1).tolist()
+        except (TypeError, ValueError):
+            finite = [_finite_state(q) for q in actors]
+        for actor, ok in zip(actors, finite, strict=True):
+            if not ok:
                 self.stats["skipped_nan"] += 1
                 continue
             if actor.kind == "vehicle":
@@ -162,10 +173,8 @@ class Predictor:
                 n,
                 dt,
             )
-            for i, actor in enumerate(cv):
-                out[actor.id] = [
-                    Prediction(probability=1.0, dt=dt, x=xs[i].tolist(), y=ys[i].tolist(), yaw=yaws[i].tolist())
-                ]
+            for actor, x, y, yaw in zip(cv, xs.tolist(), ys.tolist(), yaws.tolist(), strict=True):
+                out[actor.id] = [Prediction(probability=1.0, dt=dt, x=x, y=y, yaw=yaw)]
         skipped = self.stats["skipped_nan"] + self.stats["skipped_kind"]
         if skipped:
             log.warning(
@@ -301,136 +310,140 @@ class Predictor:
         dt: float,
         gt: GroundTruth | None = None,
     ) -> None:
+        """Hypotheses of every vehicle, as one batch: paths, then IDM speeds, then pure pursuit (all vectorised)."""
         if not vehicles:
             return
         self.stats["vehicle"] += len(vehicles)
         ego = gt.ego if gt is not None else None
-        xs_ = [q.x for q in vehicles] + ([ego.x] if ego is not None else [])
-        ys_ = [q.y for q in vehicles] + ([ego.y] if ego is not None else [])
-        yaws_ = [q.yaw for q in vehicles] + ([ego.yaw] if ego is not None else [])
-        matched = self.matcher.match_many(np.array(xs_), np.array(ys_), np.array(yaws_))
+        users: list = [*vehicles, ego] if ego is not None else vehicles
+        state = np.array([(q.x, q.y, q.yaw, q.v, q.length) for q in users], float)
+        acc = np.array([q.a for q in vehicles], float)
+        matched = self.matcher.match_indices(state[:, 0], state[:, 1], state[:, 2])
         nodes = matched[: len(vehicles)]
         g = self.graph
-        # Road users by node, for the leaders of the interaction model (index = position in xs_).
+        # Road users by node, for the leaders of the interaction model (index = position in users; the
+        # last user on a node wins).
         occ = np.full(g.n_nodes, -1, np.int64)
-        for i, node in enumerate(matched):
-            if node is not None:
-                occ[node] = i
-        u_v = np.array([max(q.v, 0.0) for q in vehicles] + ([max(ego.v, 0.0)] if ego is not None else []))
-        u_len = np.array([q.length for q in vehicles] + ([ego.length] if ego is not None else []))
-        # One batch of rollouts for every path hypothesis of every vehicle.
-        px: list[np.ndarray] = []
-        py: list[np.ndarray] = []
-        pn: list[np.ndarray] = []
-        rows: list[tuple[str, float]] = []
-        x0, y0, yaw0, v0, a0, me, lens, starting, holding, yielding = [], [], [], [], [], [], [], [], [], []
-        for k, (actor, node) in enumerate(zip(vehicles, nodes, strict=True)):
-            if node is None:
-                self.stats["off_map"] += 1
-                cv.append(actor)
-                continue
-            v = max(actor.v, 0.0)
-            stopped = v < self.stop_speed
-            a = max(actor.a, self.start_accel) if stopped else actor.a
-            paths = self.paths_for(node, v, max(a, 0.0) if self.interaction else a, horizon)
-            self.last_paths[actor.id] = paths
-            if stopped:
-                self.stats["stopped"] += 1
-                out[actor.id] = [self._still(actor, n, dt, 1.0 - self.start_probability)]
-                paths = paths[:1]
-                probs = [self.start_probability]
-            else:
-                out[actor.id] = []
-                probs = [p.probability for p in paths]
-            holds = [False] * len(paths)
-            yields = [False] * len(paths)
-            crawling = not stopped and v < self.idm.crawl_ratio * float(self.node_limit[node])
-            if self.interaction and crawling and paths and len(paths) < self.max_hypotheses:
-                # A crawling vehicle may go on crawling (a queue that stays slow) or move off.
-                paths, probs = [paths[0], *paths], [self.hold_probability * probs[0], *probs]
-                probs[1] -= probs[0]
-                holds = [True, *holds]
-                yields = [False, *yields]
-                self.stats["crawling"] += 1
-            elif self.interaction and not stopped and paths and len(paths) < self.max_hypotheses:
-                entry = self._entry_ahead(paths[0].nodes, v, actor.length)
-                if entry:
-                    # It may have to give way at the junction ahead (rules and traffic the model cannot see).
-                    paths, probs = [paths[0], *paths], [self.yield_probability * probs[0], *probs]
-                    probs[1] -= probs[0]
-                    holds = [False, *holds]
-                    yields = [True, *yields]
-                    self.stats["may_yield"] += 1
-            for path, p, hold, give_way in zip(paths, probs, holds, yields, strict=True):
-                px.append(g.x[path.nodes])
-                py.append(g.y[path.nodes])
-                pn.append(path.nodes)
-                rows.append((actor.id, p))
-                x0.append(actor.x)
-                y0.append(actor.y)
-                yaw0.append(actor.yaw)
-                v0.append(v)
-                a0.append(a)
-                me.append(k)
-                lens.append(actor.length)
-                starting.append(stopped)
-                holding.append(hold)
-                yielding.append(give_way)
-        if not rows:
+        on_map = np.flatnonzero(matched >= 0)
+        np.maximum.at(occ, matched[on_map], on_map)
+        u_v, u_len = np.maximum(state[:, 3], 0.0), state[:, 4]
+        ks = np.flatnonzero(nodes >= 0)  # the vehicles on the map, in order
+        for k in np.flatnonzero(nodes < 0).tolist():
+            self.stats["off_map"] += 1
+            cv.append(vehicles[k])
+        if not len(ks):
             return
-        X, Y, plen = padded_paths(px, py, g.step, extra=int(20 / g.step) + 12)
-        v0a, a0a = np.array(v0), np.array(a0)
+        node = nodes[ks]
+        v = u_v[ks]
+        stopped = v < self.stop_speed
+        a = np.where(stopped, np.maximum(acc[ks], self.start_accel), acc[ks])
+        dist = travelled_many(v, np.maximum(a, 0.0) if self.interaction else a, horizon) + self.margin
+        batch = self.search.batch(node, dist, v)
+        self.last_paths = _LazyPaths(batch, [vehicles[k].id for k in ks.tolist()])
+        # Hypotheses per vehicle: its paths; a stopped one only the first ("may start"), a crawling one
+        # also "keeps crawling" on its first path, one approaching a junction also "gives way" there.
+        n_paths = np.bincount(batch.owner, minlength=len(ks))
+        first = np.cumsum(n_paths) - n_paths
+        room = self.interaction & (n_paths > 0) & (n_paths < self.max_hypotheses)
+        crawling = ~stopped & (v < self.idm.crawl_ratio * self.node_limit[node])
+        hold = room & crawling
+        may_yield = room & ~stopped & ~crawling
+        if may_yield.any():
+            may_yield[may_yield] = self._entry_ahead_many(batch, first[may_yield], v[may_yield], u_len[ks[may_yield]])
+        dup = hold | may_yield
+        for key, flag in (("stopped", stopped), ("crawling", hold), ("may_yield", may_yield)):
+            if flag.any():
+                self.stats[key] += int(flag.sum())
+        count = np.where(stopped, 1, n_paths + dup)
+        owner = np.repeat(np.arange(len(ks)), count)
+        q = np.arange(len(owner)) - np.repeat(np.cumsum(count) - count, count)
+        dup_h = dup[owner]
+        path = first[owner] + np.where(dup_h, np.maximum(q - 1, 0), q)
+        p0 = batch.probability[first]
+        p_dup = np.where(hold, self.hold_probability, self.yield_probability) * p0
+        probs = batch.probability[path]
+        probs = np.where(dup_h & (q == 0), p_dup[owner], np.where(dup_h & (q == 1), (p0 - p_dup)[owner], probs))
+        starting = stopped[owner]
+        probs = np.where(starting, self.start_probability, probs)
+        holding = hold[owner] & (q == 0)
+        yielding = may_yield[owner] & (q == 0)
+        ids = [vehicles[k].id for k in ks.tolist()]
+        for j, aid in enumerate(ids):
+            out[aid] = [self._still(vehicles[int(ks[j])], n, dt, 1.0 - self.start_probability)] if stopped[j] else []
+        # The hypotheses' paths end to end, then padded to one (H, M) batch.
+        plen = batch.count[path]
+        ends = np.cumsum(plen)
+        flat = batch.flat[np.repeat(batch.start[path] - (ends - plen), plen) + np.arange(int(ends[-1]))]
+        X, Y, plen = padded_flat(g.x[flat], g.y[flat], plen, g.step, extra=int(20 / g.step) + 12)
+        me = ks[owner]
+        v0a, a0a = v[owner], a[owner]
+        x0, y0, yaw0 = state[me, 0], state[me, 1], state[me, 2]
         speeds = None
         if self.interaction:
             m = int(plen.max())
-            N = np.zeros((len(pn), m), np.int64)
+            N = np.zeros((len(owner), m), np.int64)
             valid = np.arange(m)[None, :] < plen[:, None]
-            N[valid] = np.concatenate(pn)
+            N[valid] = flat
             seg = np.hypot(np.diff(X[:, :m], axis=1), np.diff(Y[:, :m], axis=1))
-            S = np.concatenate([np.zeros((len(pn), 1)), np.cumsum(seg, axis=1)], axis=1)
+            S = np.concatenate([np.zeros((len(owner), 1)), np.cumsum(seg, axis=1)], axis=1)
             self._n, self._dt = n, dt
             flags = self._stop_flags(gt) if gt is not None else np.zeros(g.n_nodes, np.int8)
             speeds = self._speeds(
-                N,
-                valid,
-                S,
-                np.array(me),
-                occ,
-                (u_v, u_len),
-                v0a,
-                a0a,
-                np.array(lens),
-                flags,
-                np.array(starting, bool),
-                np.array(holding, bool),
-                np.array(yielding, bool),
+                N, valid, S, me, occ, (u_v, u_len), v0a, a0a, u_len[me], flags, starting, holding, yielding
             )
         if speeds is not None and n % 2 == 0 and n >= 2:
             # Pure pursuit at twice the output step (half the per-step numpy calls), then linear
             # interpolation back to dt: the paths are smooth at 0.2 s (yaw interpolated unwrapped).
             xc, yc, yawc = pure_pursuit(
-                X,
-                Y,
-                np.array(x0),
-                np.array(y0),
-                np.array(yaw0),
-                v0a,
-                a0a,
-                n // 2,
-                2 * dt,
-                spacing=g.step,
-                speeds=speeds[:, ::2],
+                X, Y, x0, y0, yaw0, v0a, a0a, n // 2, 2 * dt, spacing=g.step, speeds=speeds[:, ::2]
             )
-            xs, ys, yaws = np.empty((len(rows), n + 1)), np.empty((len(rows), n + 1)), np.empty((len(rows), n + 1))
+            xs, ys, yaws = np.empty((len(owner), n + 1)), np.empty((len(owner), n + 1)), np.empty((len(owner), n + 1))
             uy = np.unwrap(yawc, axis=1)
             for fine, coarse in ((xs, xc), (ys, yc), (yaws, uy)):
                 fine[:, ::2] = coarse
                 fine[:, 1::2] = 0.5 * (coarse[:, :-1] + coarse[:, 1:])
             yaws = np.angle(np.exp(1j * yaws))
-            yaws[:, 0] = np.array(yaw0)
+            yaws[:, 0] = yaw0
         else:
-            xs, ys, yaws = pure_pursuit(
-                X, Y, np.array(x0), np.array(y0), np.array(yaw0), v0a, a0a, n, dt, spacing=g.step, speeds=speeds
-            )
-        for i, (aid, p) in enumerate(rows):
-            out[aid].append(Prediction(probability=p, dt=dt, x=xs[i].tolist(), y=ys[i].tolist(), yaw=yaws[i].tolist()))
+            xs, ys, yaws = pure_pursuit(X, Y, x0, y0, yaw0, v0a, a0a, n, dt, spacing=g.step, speeds=speeds)
+        for aid, p, x, y, yaw in zip(
+            [ids[j] for j in owner.tolist()], probs.tolist(), xs.tolist(), ys.tolist(), yaws.tolist(), strict=True
+        ):
+            out[aid].append(Prediction(probability=p, dt=dt, x=x, y=y, yaw=yaw))
+
+    def _entry_ahead_many(self, batch: PathBatch, rows: np.ndarray, v: np.ndarray, length: np.ndarray) -> np.ndarray:
+        """:meth:`_entry_ahead` of paths ``rows`` of ``batch`` (vehicles at speeds ``v``, of ``length``)."""
+        cnt = batch.count[rows]
+        cols = np.arange(int(cnt.max()))[None, :]
+        inside = cols < cnt[:, None]
+        nodes = batch.flat[np.where(inside, batch.start[rows][:, None] + cols, 0)]
+        j = lon.first_hit(inside & self.junction_entry_nodes[nodes])
+        gap = j * self.graph.step - 0.5 * length - self.idm.s0_stop
+        ok = (j > 0) & (gap > 0.5)
+        return ok & (v * v / (2.0 * np.where(ok, gap, 1.0)) <= self.idm.b)
+
+
+def _finite_state(actor: Actor) -> bool:
+    """Whether x, y, yaw, v and a of ``actor`` are finite numbers."""
+    try:
+        state = (float(actor.x), float(actor.y), float(actor.yaw), float(actor.v), float(actor.a))
+    except (TypeError, ValueError):
+        return False
+    return all(math.isfinite(q) for q in state)
+
+
+class _LazyPaths(Mapping):
+    """``Predictor.last_paths``: actor id -> its :class:`BranchPath` list, built on access."""
+
+    def __init__(self, batch: PathBatch, ids: list[str]) -> None:
+        self._batch = batch
+        self._index = {aid: j for j, aid in enumerate(ids)}
+
+    def __getitem__(self, aid: str) -> list[BranchPath]:
+        return self._batch.paths_of(self._index[aid])
+
+    def __iter__(self):
+        return iter(self._index)
+
+    def __len__(self) -> int:
+        return len(self._index)

@@ -172,6 +172,7 @@ class _Pending:
 class QualityResult:
     samples: list[dict] = field(default_factory=list)
     latency_ms: list[float] = field(default_factory=list)
+    cpu_ms: list[float] = field(default_factory=list)
     skipped: int = 0
     runs: list[dict] = field(default_factory=list)
 
@@ -248,8 +249,9 @@ def run_scenario(
         gt = run.advance(None)
         record(gt, tick)
         if first <= tick <= last_predict and tick % predict_every == 0:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             out = predictor.predict(gt, horizon=horizon, dt=dt)
+            result.cpu_ms.append((time.process_time() - c0) * 1e3)
             result.latency_ms.append((time.perf_counter() - t0) * 1e3)
             for a in gt.actors:
                 if a.kind == "vehicle" and out.get(a.id):
@@ -318,6 +320,7 @@ def evaluate(
         "median_ms": float(np.median(lat)) if lat else math.nan,
         "p90_ms": float(np.percentile(lat, 90)) if lat else math.nan,
         "max_ms": float(np.max(lat)) if lat else math.nan,
+        "cpu_median_ms": float(np.median(result.cpu_ms)) if result.cpu_ms else math.nan,
     }
     j_ours, j_cv, a_ours = rows["ours"]["junction"], rows["cv"]["junction"], rows["ours"]["all"]
     ratio = j_ours["min_fde3"] / j_cv["fde3"] if j_cv["fde3"] > 0 else math.nan
@@ -388,6 +391,7 @@ def format_table(report: dict) -> str:
     lines.append(
         f"latency (all vehicles + pedestrians per frame): median {lat['median_ms']:.2f} ms,"
         f" p90 {lat['p90_ms']:.2f} ms, max {lat['max_ms']:.2f} ms over {lat['frames']} frames"
+        f" (CPU time median {lat.get('cpu_median_ms', math.nan):.2f} ms)"
     )
     lines.append(
         f"samples {report['samples']} (skipped {report['skipped']} vanished/respawned), "
@@ -410,12 +414,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=60.0, help="sim seconds of predictions per run (default 60)")
     ap.add_argument("--every", type=float, default=1.0, help="prediction period, sim s (default 1)")
     ap.add_argument("--junction-radius", type=float, default=20.0, help="junction split radius, m (default 20)")
+    ap.add_argument(
+        "--latency",
+        action="store_true",
+        help="only the latency of a synthetic frame (50 vehicles + 50 pedestrians on Town01), no scenario runs",
+    )
+    ap.add_argument("--repeats", type=int, default=100, help="calls timed on the synthetic frame (default 100)")
     args = ap.parse_args(argv)
+    from services.prediction.bench import bench, format_bench
+
+    synthetic = bench(repeats=args.repeats)
+    if args.latency:
+        print(json.dumps(synthetic, indent=2) if args.json else format_bench(synthetic))
+        return 0
     report = evaluate(args.scenarios, args.seeds, args.seconds, args.every, junction_radius=args.junction_radius)
+    report["synthetic_latency"] = synthetic
     if args.json:
         print(json.dumps(report, indent=2))
     else:
         print(format_table(report))
+        print(format_bench(synthetic))
     return 0
 
 

@@ -5,7 +5,9 @@ rate ``v * kappa``) for every hypothesis at once: each step it projects the vehi
 path (a local window search, never moving backwards), takes the path point a speed-dependent
 look-ahead ``L_d`` ahead and steers with the pure-pursuit curvature ``kappa = 2 sin(alpha) / L``
 (clipped to ``kappa_max``).  Speed follows constant acceleration clipped at 0 (and ``v_max``).
-Sample 0 is the actual current pose.
+Sample 0 is the actual current pose.  The loop over steps works on flat complex arrays (x + iy)
+with padded path rows, so each step is a fixed handful of numpy calls with no clipping or 2-D
+fancy indexing (same arithmetic as the plain form, bit for bit).
 """
 
 from __future__ import annotations
@@ -32,6 +34,18 @@ def travelled(v0: float, a: float, horizon: float, v_max: float = 40.0) -> float
     return max(0.0, d + (v0 + a * t) * (horizon - t))
 
 
+def travelled_many(v0: np.ndarray, a: np.ndarray, horizon: float, v_max: float = 40.0) -> np.ndarray:
+    """:func:`travelled` for arrays of speeds and accelerations (same arithmetic, element by element)."""
+    v0 = np.minimum(np.maximum(np.asarray(v0, float), 0.0), v_max)
+    a = np.asarray(a, float)
+    safe = np.where(a != 0, a, 1.0)
+    t = np.where(
+        a < 0, np.minimum(horizon, v0 / -safe), np.where(a > 0, np.minimum(horizon, (v_max - v0) / safe), horizon)
+    )
+    d = v0 * t + 0.5 * a * t * t
+    return np.maximum(0.0, d + (v0 + a * t) * (horizon - t))
+
+
 def padded_paths(
     px: list[np.ndarray], py: list[np.ndarray], spacing: float, extra: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -41,14 +55,22 @@ def padded_paths(
     ``spacing`` m.
     """
     lens = np.array([len(p) for p in px])
+    return padded_flat(np.concatenate(px), np.concatenate(py), lens, spacing, extra)
+
+
+def padded_flat(
+    fx: np.ndarray, fy: np.ndarray, lens: np.ndarray, spacing: float, extra: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`padded_paths` of polylines given end to end (``fx``, ``fy``) with ``lens`` points each."""
+    lens = np.asarray(lens, np.int64)
     m = int(lens.max()) + extra
-    h = len(px)
-    rows = np.repeat(np.arange(h), lens)
-    cols = np.arange(int(lens.sum())) - np.repeat(np.cumsum(lens) - lens, lens)
+    h = len(lens)
+    j = np.arange(m)[None, :]
+    beyond = j >= lens[:, None]
     X = np.empty((h, m))
     Y = np.empty((h, m))
-    X[rows, cols] = np.concatenate(px)
-    Y[rows, cols] = np.concatenate(py)
+    X[~beyond] = fx
+    Y[~beyond] = fy
     last = lens - 1
     prev = np.maximum(lens - 2, 0)
     r = np.arange(h)
@@ -57,8 +79,6 @@ def padded_paths(
     single = norm < 1e-9
     hx = np.where(single, 1.0, hx / np.where(single, 1.0, norm))
     hy = np.where(single, 0.0, hy / np.where(single, 1.0, norm))
-    j = np.arange(m)[None, :]
-    beyond = j >= lens[:, None]
     k = (j - last[:, None]) * spacing
     X = np.where(beyond, X[r, last][:, None] + k * hx[:, None], X)
     Y = np.where(beyond, Y[r, last][:, None] + k * hy[:, None], Y)
@@ -90,34 +110,52 @@ def pure_pursuit(
     :mod:`~services.prediction.longitudinal`); otherwise constant acceleration ``a`` from ``v0``.
     """
     h, m = X.shape
-    r = np.arange(h)
     v = speed_profile(v0, a, n, dt) if speeds is None else np.asarray(speeds, float)
     x, y, yaw = (np.asarray(q, float).copy() for q in (x0, y0, yaw0))
-    out_x, out_y, out_yaw = np.empty((h, n + 1)), np.empty((h, n + 1)), np.empty((h, n + 1))
-    out_x[:, 0], out_y[:, 0], out_yaw[:, 0] = x, y, yaw
+    # Path points as complex numbers, one padded row per hypothesis: a copy of the first point in
+    # front and copies of the last behind, so the search window and the look-ahead point never need
+    # clipping (a clipped index reads the same point).  ``jf`` is the flat index of point j.
+    look = np.ceil(np.minimum(np.maximum(ld_gain * v[:, :n], ld_min), ld_max) / spacing).astype(np.int64)
+    back = max(window, int(look.max(initial=0))) + 1
+    P = np.empty((h, m + 1 + back), complex)
+    P[:, 1 : m + 1].real, P[:, 1 : m + 1].imag = X, Y
+    P[:, :1], P[:, m + 1 :] = P[:, 1:2], P[:, m : m + 1]
+    flat = P.ravel()
+    stride = m + 1 + back
     first = min(m, 2 * window)
     j = np.argmin((X[:, :first] - x[:, None]) ** 2 + (Y[:, :first] - y[:, None]) ** 2, axis=1)
+    jf = np.arange(h) * stride + 1 + j
     offs = np.arange(-1, window)
+    lookT = np.ascontiguousarray(look.T)
+    stepT = np.ascontiguousarray((0.5 * (v[:, :-1] + v[:, 1:]) * dt).T)
+    out_z, out_yaw = np.empty((n + 1, h), complex), np.empty((n + 1, h))
+    z = out_z[0]
+    z.real, z.imag = x, y
+    out_yaw[0] = yaw
+    heading, move = np.empty(h, complex), np.empty(h, complex)
     for k in range(n):
-        cand = np.clip(j[:, None] + offs[None, :], 0, m - 1)
-        d2 = (X[r[:, None], cand] - x[:, None]) ** 2 + (Y[r[:, None], cand] - y[:, None]) ** 2
-        j = np.maximum(j, cand[r, np.argmin(d2, axis=1)])
-        ld = np.clip(ld_gain * v[:, k], ld_min, ld_max)
-        t = np.minimum(j + np.ceil(ld / spacing).astype(int), m - 1)
-        dx, dy = X[r, t] - x, Y[r, t] - y
+        # Projection: nearest of the points j - 1 .. j + window - 1, never moving backwards.
+        dd = flat[jf[:, None] + offs] - z[:, None]
+        jf = jf + np.maximum(np.argmin(dd.real**2 + dd.imag**2, axis=1) - 1, 0)
+        # Pure pursuit towards the point L_d ahead.
+        d = flat[jf + lookT[k]] - z
+        dx, dy = d.real, d.imag
         alpha = np.arctan2(dy, dx) - yaw
         dist = np.maximum(np.hypot(dx, dy), 1e-3)
-        kappa = np.clip(2.0 * np.sin(alpha) / dist, -kappa_max, kappa_max)
-        step = 0.5 * (v[:, k] + v[:, k + 1]) * dt
+        kappa = np.minimum(np.maximum(2.0 * np.sin(alpha) / dist, -kappa_max), kappa_max)
+        step = stepT[k]
         dyaw = step * kappa
         mid = yaw + 0.5 * dyaw
-        x = x + step * np.cos(mid)
-        y = y + step * np.sin(mid)
+        np.cos(mid, out=heading.real)
+        np.sin(mid, out=heading.imag)
+        # x + step cos(mid), y + step sin(mid): (step + 0i)(c + is) is (step c, step s) exactly.
+        np.multiply(heading, step, out=move)
+        z = np.add(z, move, out=out_z[k + 1])
         yaw = yaw + dyaw
-        out_x[:, k + 1], out_y[:, k + 1], out_yaw[:, k + 1] = x, y, yaw
-    out_yaw = np.angle(np.exp(1j * out_yaw))
+        out_yaw[k + 1] = yaw
+    out_yaw = np.angle(np.exp(1j * out_yaw.T))
     out_yaw[:, 0] = yaw0  # sample 0 is the actual pose, bit for bit
-    return out_x, out_y, out_yaw
+    return np.ascontiguousarray(out_z.real.T), np.ascontiguousarray(out_z.imag.T), out_yaw
 
 
 def constant_velocity(
