@@ -1,6 +1,6 @@
-# PaaS on one host: the Zenoh router, the planner (scalable), one simulator scenario run, the agent
-# pipeline, the prediction and localization services and a recorder, each a `paas ...` command of the
-# one project image.
+# PaaS on one host: the Zenoh router, the planner (scalable), one simulator scenario run (with LiDAR and
+# camera), the agent pipeline, the perception, prediction and localization services and a recorder, each
+# a `paas ...` command of the one project image.
 #
 #   docker compose up --build --exit-code-from simulator           # one closed-loop scenario, recorded
 #   PAAS_SCENARIO=cut_in PAAS_SPEED_CAP=15 docker compose up --exit-code-from simulator
@@ -84,6 +84,8 @@ services:
       - ${PAAS_SESSION:-demo}
       - --results
       - /data/${PAAS_SESSION:-demo}.results.json
+      - --lidar # 32-channel LiDAR sweeps and front-camera JPEGs at 10 Hz, for the perception service
+      - --camera
     restart: "no"
     environment:
       PAAS_MAPS_DIR: /maps
@@ -121,6 +123,17 @@ services:
       <<: *health
       test: ["CMD", "paas", "health", "localization", "--local", "--connect", "tcp/router:7447", "--timeout", "1"]
 
+  perception:
+    <<: *paas
+    # LiDAR sweeps -> detections + Kalman tracks; camera images -> the ego's traffic-light states.
+    command: ["paas", "perception", "--connect", "tcp/router:7447", "--session", "${PAAS_SESSION:-demo}"]
+    depends_on:
+      simulator:
+        condition: service_healthy
+    healthcheck:
+      <<: *health
+      test: ["CMD", "paas", "health", "perception", "--local", "--connect", "tcp/router:7447", "--timeout", "1"]
+
   pipeline:
     <<: *paas
     # The agent: session inputs -> plan requests to the planner -> the ego's trajectory. It stays up after
@@ -137,6 +150,8 @@ services:
       prediction:
         condition: service_healthy
       localization:
+        condition: service_healthy
+      perception:
         condition: service_healthy
     healthcheck:
       <<: *health

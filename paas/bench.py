@@ -16,6 +16,7 @@ BENCHES = {
     "perception": "services.perception.bench:main",
     "camera": "services.simulator.sensors.camera:bench",
     "lights": "services.perception.lights.bench:main",
+    "perception-service": "services.perception.service_bench:main",
 }
 """Benchmark entry points, `module:function(argv) -> int | None`, imported only when run."""
 

@@ -756,3 +756,70 @@ class ServiceRuntime:
             with contextlib.suppress(Exception):
                 signal.signal(signum, previous)
         self._previous.clear()
+
+
+# ------------------------------------------------------------------ start-up fetches
+
+
+def retry_until(
+    rt: ServiceRuntime, what: str, fetch: Callable[[], T | None], deadline: float, *, session: str = ""
+) -> T | None:
+    """Call `fetch()` until it returns non-None; None when a stop is requested first.
+
+    Bus errors (nothing serves the key yet, timeouts, error replies) are logged and retried with a
+    delay doubling from 0.2 s to 2 s; past `deadline` (a `time.monotonic()` instant) a TimeoutError
+    names `what` and the session.
+    """
+    delay = 0.2
+    while not rt.stopping:
+        try:
+            result = fetch()
+            if result is not None:
+                return result
+        except BusError as exc:
+            log.info("waiting for the %s: %s", what, exc)
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"no {what} for session {session or '?'} before the start-up deadline")
+        time.sleep(delay)
+        delay = min(delay * 2.0, 2.0)
+    return None
+
+
+def fetch_map_text(rt: ServiceRuntime, session: str, *, timeout: float, deadline: float) -> str | None:
+    """The session's OpenDRIVE text (`keys.session_map`, MapRequest -> MapReply.xodr), retried until `deadline`.
+
+    None when a stop is requested first; TimeoutError past the deadline. An error reply or an empty map
+    counts as not there yet.
+    """
+    from schemas.session import MapReply, MapRequest
+
+    def once() -> str:
+        (reply,) = query(rt.session, keys.session_map(session), MapRequest(), MapReply, timeout=timeout)[:1]
+        if reply.status != "ok" or not reply.xodr:
+            detail = reply.error.message if reply.error else "empty map"
+            raise QueryFailedError(f"map of session {session}: {reply.status}: {detail}")
+        return reply.xodr
+
+    return retry_until(rt, "map", once, deadline, session=session)
+
+
+def fetch_road_map(rt: ServiceRuntime, session: str, *, timeout: float, deadline: float):
+    """The session's map parsed into a `paas.maps.RoadMap` (see `fetch_map_text`); None when stopped first."""
+    from paas.maps import RoadMap, parse_xodr
+
+    text = fetch_map_text(rt, session, timeout=timeout, deadline=deadline)
+    return None if text is None else RoadMap(parse_xodr(text))
+
+
+def fetch_route(rt: ServiceRuntime, session: str, *, timeout: float, deadline: float):
+    """The session's `schemas.session.Route` (query on `keys.session_route`), retried until `deadline`.
+
+    None when a stop is requested first; TimeoutError past the deadline. Subscribe to the same key
+    before calling it to learn of later route changes.
+    """
+    from schemas.session import Route
+
+    def once() -> Route:
+        return query(rt.session, keys.session_route(session), b"", Route, timeout=timeout)[0]
+
+    return retry_until(rt, "route", once, deadline, session=session)

@@ -99,6 +99,45 @@ def session_id() -> Check:
     return validator(keys.session)
 
 
+# ------------------------------------------------------------ bus field factories
+# The bus settings every service config repeats (same names, docs, checks and env variables
+# PAAS_<SERVICE>_SESSION / _CONNECT / _INSTANCE / _CONNECT_TIMEOUT), as dataclass field factories:
+#
+#     session: str = session_field()
+#     connect: list[str] = connect_field()
+#     instance: str = instance_field(SERVICE)
+#     connect_timeout: float = connect_timeout_field()
+
+
+def session_field(doc: str = "simulation session id") -> Any:
+    """A required session id (validated: it forms the keys paas/session/<id>/...)."""
+    return dataclasses.field(metadata=about(doc, session_id()))
+
+
+def connect_field() -> Any:
+    """Router endpoints, default empty (then `$PAAS_ZENOH_CONNECT` or the local router), each validated."""
+    from paas import bus
+
+    return dataclasses.field(
+        default_factory=list,
+        metadata=about(
+            f"router endpoints (empty: ${bus.CONNECT_ENV} or {bus.DEFAULT_CONNECT})", each(bus.check_endpoint)
+        ),
+    )
+
+
+def instance_field(service: str) -> Any:
+    """The instance id of `service`, default `<hostname>-<pid>` (validated as a liveliness key chunk)."""
+    from paas import bus
+
+    return dataclasses.field(default_factory=bus.default_instance, metadata=about("instance id", instance_of(service)))
+
+
+def connect_timeout_field(default: float = 10.0) -> Any:
+    """Seconds to keep retrying the router at start-up (>= 0)."""
+    return dataclasses.field(default=default, metadata=about("seconds to keep retrying the router", at_least(0.0)))
+
+
 # ----------------------------------------------------------------------- loading
 
 

@@ -1,8 +1,10 @@
 """`paas demo` (`make demo`): the whole deployment of compose.yaml under the local runner (`paas up`).
 
-The runner starts the router, planner, recorder, simulator, prediction and pipeline as real processes
-on a free loopback port, in compose's dependency order, each once healthy (liveliness token). The
-simulator runs one scenario on a CARLA town closed loop (lockstep), recorded to MCAP. Beside it the
+The runner starts the router, planner, recorder, simulator (with LiDAR and camera), prediction,
+localization, perception and pipeline as real processes on a free loopback port, in compose's
+dependency order, each once healthy (liveliness token). The simulator runs one scenario on a CARLA
+town closed loop (lockstep), the agent driving on the estimated ego state, tracked objects and the
+camera's light states, recorded to MCAP. Beside it the
 demo sends the planner example scenes over Zenoh (the standard benchmark scene, a red light, a slower
 lead, a parked car with a free lane beside it, a boxed-in ego), prints each answer and drives the
 parked-car scene closed loop through the service (every cycle a real query; the ego follows the plan).

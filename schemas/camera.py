@@ -55,6 +55,9 @@ class TrafficLightObservation(Struct, kw_only=True):
 
     signal: Annotated[str, M(description="OpenDRIVE signal id")]
     junction: Annotated[str, M(description="OpenDRIVE junction id the light guards")]
+    lane: Annotated[
+        str, M(description="the route's junction connector lane behind the stop line, 'road:section:lane'")
+    ] = ""
     state: LightClass
     confidence: Annotated[float, M(description="classifier probability of `state`, 0..1 (0 when unknown)")] = 0.0
     probabilities: Annotated[

@@ -6,8 +6,7 @@ import dataclasses
 import math
 from dataclasses import field
 
-from paas import bus
-from paas.config import about, at_least, each, instance_of, positive, session_id
+from paas.config import about, connect_field, connect_timeout_field, instance_field, positive, session_field
 from paas.log import LogLevel
 from services.localization.core import FilterConfig
 from services.localization.ekf import Noise
@@ -23,15 +22,10 @@ def _probability(v: float) -> str | None:
 class LocalizationConfig:
     """One session's localization filter: the bus side and the filter's sensor noise model."""
 
-    session: str = field(metadata=about("simulation session id", session_id()))
-    connect: list[str] = field(
-        default_factory=list,
-        metadata=about(
-            f"router endpoints (empty: ${bus.CONNECT_ENV} or {bus.DEFAULT_CONNECT})", each(bus.check_endpoint)
-        ),
-    )
-    instance: str = field(default_factory=bus.default_instance, metadata=about("instance id", instance_of(SERVICE)))
-    connect_timeout: float = field(default=10.0, metadata=about("seconds to keep retrying the router", at_least(0.0)))
+    session: str = session_field()
+    connect: list[str] = connect_field()
+    instance: str = instance_field(SERVICE)
+    connect_timeout: float = connect_timeout_field()
     map_timeout_s: float = field(default=5.0, metadata=about("timeout of the map query, s", positive))
     startup_timeout_s: float = field(default=60.0, metadata=about("give up when no map came in this long", positive))
     gnss_sigma_m: float = field(default=1.0, metadata=about("GNSS horizontal noise the filter assumes, m", positive))

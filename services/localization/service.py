@@ -24,26 +24,10 @@ from paas.maps import parse_xodr
 from paas.maps.geodesy import GeoReference
 from schemas import keys
 from schemas.navigation import GnssFix, ImuSample, SpeedSample
-from schemas.session import MapReply, MapRequest
 from services.localization.config import SERVICE, LocalizationConfig
 from services.localization.core import Localizer
 
 log = logging.getLogger("paas.localization")
-
-
-def _fetch_header(rt: bus.ServiceRuntime, config: LocalizationConfig):
-    deadline = time.monotonic() + config.startup_timeout_s
-    while not rt.stopping and time.monotonic() < deadline:
-        try:
-            (reply,) = bus.query(
-                rt.session, keys.session_map(config.session), MapRequest(), MapReply, timeout=config.map_timeout_s
-            )[:1]
-            if reply.status == "ok" and reply.xodr:
-                return parse_xodr(reply.xodr).header
-        except bus.BusError as exc:
-            log.info("waiting for the map: %s", exc)
-        time.sleep(0.2)
-    return None
 
 
 def localizer_for(header, config: LocalizationConfig) -> Localizer:
@@ -59,10 +43,15 @@ def main(config: LocalizationConfig) -> int:
         SERVICE, config.instance, connect=config.connect or None, connect_timeout=config.connect_timeout
     )
     with runtime as rt:
-        header = _fetch_header(rt, config)
-        if header is None:
+        deadline = time.monotonic() + config.startup_timeout_s
+        try:
+            xodr = bus.fetch_map_text(rt, config.session, timeout=config.map_timeout_s, deadline=deadline)
+        except TimeoutError:
             log.error("no map for session %s within %g s", config.session, config.startup_timeout_s)
             return 1
+        if xodr is None:
+            return 0  # stopped during start-up
+        header = parse_xodr(xodr).header
         loc = localizer_for(header, config)
         out = rt.publisher(keys.session_ego_estimate(config.session), block=True)
         inbox: queue.SimpleQueue = queue.SimpleQueue()

@@ -5,12 +5,20 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import field
 
-from paas import bus
-from paas.config import about, at_least, each, instance_of, positive, session_id, validator
+from paas.config import (
+    about,
+    at_least,
+    connect_field,
+    connect_timeout_field,
+    instance_field,
+    positive,
+    session_field,
+    validator,
+)
 from paas.log import LogLevel
 
 SERVICE = "perception"
-POSE_SOURCES = ("ground_truth", "localization")
+POSE_SOURCES = ("auto", "ground_truth", "localization")
 
 
 def _pose_source(value: str) -> None:
@@ -30,19 +38,17 @@ def _detector(value: str) -> None:
 class PerceptionConfig:
     """One session's perception service."""
 
-    session: str = field(metadata=about("simulation session id", session_id()))
-    connect: list[str] = field(
-        default_factory=list,
-        metadata=about(
-            f"router endpoints (empty: ${bus.CONNECT_ENV} or {bus.DEFAULT_CONNECT})", each(bus.check_endpoint)
-        ),
-    )
-    instance: str = field(default_factory=bus.default_instance, metadata=about("instance id", instance_of(SERVICE)))
-    connect_timeout: float = field(default=10.0, metadata=about("seconds to keep retrying the router", at_least(0.0)))
+    session: str = session_field()
+    connect: list[str] = connect_field()
+    instance: str = instance_field(SERVICE)
+    connect_timeout: float = connect_timeout_field()
+    lidar: bool = field(default=True, metadata=about("process LiDAR sweeps into detections and tracks"))
+    camera: bool = field(default=True, metadata=about("process camera images into traffic-light states"))
     pose_source: str = field(
-        default="ground_truth",
+        default="auto",
         metadata=about(
-            "ego pose for the map frame: ground_truth (the session's ground truth) or localization (its estimate)",
+            "ego pose for the map frame: ground_truth (the session's ground truth), localization (its estimate), "
+            "or auto: the estimate as soon as estimates arrive or a localization service is alive, ground truth before",
             validator(_pose_source),
         ),
     )
@@ -62,4 +68,22 @@ class PerceptionConfig:
     )
     confirm_hits: int = field(default=3, metadata=about("detections before a track is output", at_least(1)))
     max_misses: int = field(default=5, metadata=about("sweeps a confirmed track coasts without detection", at_least(0)))
+    lights_weights: str = field(
+        default="", metadata=about("traffic-light classifier weights stem (.npz + .json; empty: the shipped ones)")
+    )
+    threads: int = field(
+        default=1,
+        metadata=about(
+            "torch and OpenCV threads (1: no thread pool spinning against the LiDAR worker and the simulator)",
+            at_least(1),
+        ),
+    )
+    map_timeout_s: float = field(default=5.0, metadata=about("timeout of one map / route query, s", positive))
+    startup_timeout_s: float = field(
+        default=60.0, metadata=about("camera: give up when no map and route came in this long, s", positive)
+    )
     log_level: LogLevel = field(default="info", metadata=about("log level"))
+
+    def validate(self) -> None:
+        if not (self.lidar or self.camera):
+            raise ValueError("lidar and camera are both off: nothing to perceive")

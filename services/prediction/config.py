@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import field
+from typing import Literal
 
-from paas import bus
-from paas.config import about, at_least, each, instance_of, positive, session_id
+from paas.config import about, connect_field, connect_timeout_field, instance_field, positive, session_field
 from paas.log import LogLevel
 
 SERVICE = "prediction"
@@ -16,17 +16,22 @@ SERVICE = "prediction"
 class PredictionConfig:
     """One session's prediction service."""
 
-    session: str = field(metadata=about("simulation session id", session_id()))
-    connect: list[str] = field(
-        default_factory=list,
-        metadata=about(
-            f"router endpoints (empty: ${bus.CONNECT_ENV} or {bus.DEFAULT_CONNECT})", each(bus.check_endpoint)
-        ),
-    )
-    instance: str = field(default_factory=bus.default_instance, metadata=about("instance id", instance_of(SERVICE)))
-    connect_timeout: float = field(default=10.0, metadata=about("seconds to keep retrying the router", at_least(0.0)))
+    session: str = session_field()
+    connect: list[str] = connect_field()
+    instance: str = instance_field(SERVICE)
+    connect_timeout: float = connect_timeout_field()
     horizon_s: float = field(default=5.0, metadata=about("prediction horizon, s", positive))
     dt_s: float = field(default=0.1, metadata=about("sample spacing, s (the planner's dt)", positive))
     map_timeout_s: float = field(default=5.0, metadata=about("timeout of the map query, s", positive))
     startup_timeout_s: float = field(default=60.0, metadata=about("give up when no map came in this long", positive))
+    objects_source: Literal["auto", "perception", "ground_truth"] = field(
+        default="auto",
+        metadata=about(
+            "objects from the perception service's tracks (lights from its camera observations) or from "
+            "GroundTruth; auto: perception whenever a perception service is alive or its tracks arrive"
+        ),
+    )
+    max_input_age_s: float = field(
+        default=0.5, metadata=about("tracks older than this (sim time) are not predicted", positive)
+    )
     log_level: LogLevel = field(default="info", metadata=about("log level"))

@@ -62,6 +62,8 @@ SESSION_CHANNELS: tuple[tuple[str, str], ...] = (
     ("session_lidar", "session_lidar"),
     ("session_detections", "session_detections"),
     ("session_tracks", "session_tracks"),
+    ("session_camera", "session_camera"),
+    ("session_light_observations", "session_light_observations"),
     ("session_gnss", "session_gnss"),
     ("session_imu", "session_imu"),
     ("session_speedometer", "session_speedometer"),
@@ -226,6 +228,16 @@ def read_messages(path: str | Path) -> Iterator[tuple[Schema | None, Channel, Me
         reader = NonSeekingReader(f)
         with contextlib.suppress(McapError, struct.error, EOFError, ValueError):
             yield from reader.iter_messages(log_time_order=False)
+
+
+def messages_of_type(path: str | Path, message_type: type) -> list:
+    """Every message of a recording whose channel carries `message_type`, decoded, in file order."""
+    out = []
+    for _, channel, message in read_messages(path):
+        known = message_type_of(channel.topic)
+        if known is not None and known[1] is message_type:
+            out.append(msgspec.msgpack.decode(message.data, type=message_type))
+    return out
 
 
 def schema_json(schema: Schema | None) -> Any:

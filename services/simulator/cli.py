@@ -45,6 +45,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             action="store_false",
             help="drive on the true ego state (default: on the localization filter's estimate)",
         )
+        q.add_argument(
+            "--ground-truth-objects",
+            dest="perception",
+            action="store_false",
+            help="give the agent the true actors and light states (default: perception of the simulated LiDAR and camera)",
+        )
         q.add_argument("--json", dest="json_out", help="write the Leaderboard results JSON here")
         q.set_defaults(func=_run_eval)
 

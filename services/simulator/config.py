@@ -5,8 +5,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import field
 
-from paas import bus
-from paas.config import about, at_least, each, instance_of, positive, session_id
+from paas.config import about, at_least, connect_field, connect_timeout_field, instance_field, positive, session_field
 from paas.log import LogLevel
 
 SERVICE = "simulator"
@@ -17,16 +16,11 @@ class SimulatorConfig:
     """One scenario run served on one session."""
 
     scenario: str = field(metadata=about("scenario file (YAML), e.g. scenarios/red_light_queue.yaml"))
-    session: str = field(metadata=about("session id (keys paas/session/<id>/...)", session_id()))
+    session: str = session_field("session id (keys paas/session/<id>/...)")
     seed: int | None = field(default=None, metadata=about("random seed (default: the scenario's first seed)"))
-    connect: list[str] = field(
-        default_factory=list,
-        metadata=about(
-            f"router endpoints (empty: ${bus.CONNECT_ENV} or {bus.DEFAULT_CONNECT})", each(bus.check_endpoint)
-        ),
-    )
-    instance: str = field(default_factory=bus.default_instance, metadata=about("instance id", instance_of(SERVICE)))
-    connect_timeout: float = field(default=10.0, metadata=about("seconds to keep retrying the router", at_least(0.0)))
+    connect: list[str] = connect_field()
+    instance: str = instance_field(SERVICE)
+    connect_timeout: float = connect_timeout_field()
     lockstep: bool = field(default=True, metadata=about("wait for the agent's answer to each tick (else real time)"))
     agent_deadline_s: float = field(
         default=2.0,

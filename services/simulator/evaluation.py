@@ -33,16 +33,23 @@ def resolve(names: list[str]) -> list[tuple[Path, Scenario]]:
 
 
 def run_in_process(
-    scenario: Scenario, seed: int, agent: str, *, prediction: bool = False, localization: bool = True
+    scenario: Scenario,
+    seed: int,
+    agent: str,
+    *,
+    prediction: bool = False,
+    localization: bool = True,
+    perception: bool = False,
 ) -> Metrics:
     """One run with the cores in this process (no bus); `prediction` adds the map-based predictor;
     `localization` (default) drives on the localization filter's estimate of the simulated GNSS/IMU/
-    speedometer instead of the true ego state."""
+    speedometer instead of the true ego state; `perception` replaces the frame's actors and traffic lights
+    by what the perception cores make of the simulated LiDAR and camera (prediction then runs on tracks)."""
     from services.planner.core.planner import Planner
     from services.planner.pipeline.agent import PipelineAgent
     from services.planner.pipeline.baseline import baseline_plan
     from services.planner.pipeline.core import CoreConfig, PipelineCore
-    from services.simulator.run import InProcessLocalization, SimRun
+    from services.simulator.run import InProcessLocalization, InProcessPerception, SimRun
     from services.simulator.run import run_in_process as loop
 
     run = SimRun(scenario, seed, session=f"local-{seed}")
@@ -55,7 +62,8 @@ def run_in_process(
         predictor = Predictor(run.world.roadmap)
         predict = lambda gt: (predictor.predict(gt), gt.stamp)  # noqa: E731
     localize = InProcessLocalization(run) if localization else None
-    return loop(run, PipelineAgent(core, plan, predict=predict, localize=localize))
+    perceive = InProcessPerception(run) if perception else None
+    return loop(run, PipelineAgent(core, plan, predict=predict, localize=localize, perceive=perceive))
 
 
 def run_on_bus(
@@ -69,10 +77,13 @@ def run_on_bus(
     record=None,
     localization: bool = True,
     prediction: bool = True,
+    perception: bool = False,
 ) -> Metrics:
     """One run as real processes on the router at `endpoint`: a simulator and a pipeline on a new session,
     plus (`localization`, default) the localization service, whose estimate the pipeline drives on, and
-    (`prediction`, default) the prediction service, whose hypotheses the pipeline uses while fresh.
+    (`prediction`, default) the prediction service, whose hypotheses the pipeline uses while fresh, and
+    (`perception`) the simulator's LiDAR and camera with the perception service, whose tracks and light
+    states replace the ground truth's actors and lights for the pipeline and the prediction service.
 
     `record` = (mcap path, LivelinessWatch of the router): a recorder captures the whole session first.
     """
@@ -116,10 +127,28 @@ def run_on_bus(
                 endpoint,
                 "--results",
                 str(results),
+                *(("--lidar", "--camera") if perception else ()),
                 "--log-level",
                 "warning",
             ),
         )
+        seeing = ("--objects-source", "perception" if perception else "ground_truth")
+        per = None
+        if perception:
+            per = ServiceProcess(
+                f"perception-{sid}",
+                paas_command(
+                    "perception",
+                    "--session",
+                    sid,
+                    "--connect",
+                    endpoint,
+                    "--pose-source",
+                    "localization" if localization else "ground_truth",
+                    "--log-level",
+                    "warning",
+                ),
+            )
         loc = None
         if localization:
             loc = ServiceProcess(
@@ -130,7 +159,7 @@ def run_on_bus(
         if prediction:
             pred = ServiceProcess(
                 f"prediction-{sid}",
-                paas_command("prediction", "--session", sid, "--connect", endpoint, "--log-level", "warning"),
+                paas_command("prediction", "--session", sid, "--connect", endpoint, *seeing, "--log-level", "warning"),
             )
         pipe = ServiceProcess(
             f"pipeline-{sid}",
@@ -146,6 +175,7 @@ def run_on_bus(
                 str(scenario.speed_cap),
                 "--ego-source",
                 "estimate" if localization else "ground_truth",
+                *seeing,
                 "--log-level",
                 "warning",
             ),
@@ -159,6 +189,8 @@ def run_on_bus(
                 loc.stop()
             if pred is not None:
                 pred.stop()
+            if per is not None:
+                per.stop()
             if recorder is not None:
                 recorder.stop()  # SIGTERM: the recorder writes the MCAP summary
                 recorder.cleanup()
@@ -171,11 +203,20 @@ def run_on_bus(
             loc.cleanup()
         if pred is not None:
             pred.cleanup()
+        if per is not None:
+            per.cleanup()
         return metrics
 
 
 def evaluate(
-    runs, agents, *, in_process: bool, prediction: bool = False, localization: bool = True, progress=sys.stderr
+    runs,
+    agents,
+    *,
+    in_process: bool,
+    prediction: bool = False,
+    localization: bool = True,
+    perception: bool = False,
+    progress=sys.stderr,
 ) -> dict[str, list[Metrics]]:
     """Every (scenario, seed) for every agent; metrics per agent, in run order."""
     from contextlib import nullcontext
@@ -191,7 +232,14 @@ def evaluate(
                 for seed in seeds:
                     t = time.perf_counter()
                     if in_process:
-                        m = run_in_process(scenario, seed, agent, prediction=prediction, localization=localization)
+                        m = run_in_process(
+                            scenario,
+                            seed,
+                            agent,
+                            prediction=prediction,
+                            localization=localization,
+                            perception=perception,
+                        )
                     else:
                         m = run_on_bus(
                             stack.endpoint,
@@ -202,6 +250,7 @@ def evaluate(
                             timeout=scenario.timeout * 10 + 60,
                             localization=localization,
                             prediction=prediction,
+                            perception=perception,
                         )
                     results[agent].append(m)
                     done += 1
@@ -231,11 +280,20 @@ def main(args: argparse.Namespace) -> int:
     runs = [(p, sc, args.seeds or list(sc.seeds)) for p, sc in resolve(list(args.scenarios))]
     agents = ["planner", "baseline"] if args.agent == "both" else [args.agent]
     localization = getattr(args, "localization", True)
-    results = evaluate(runs, agents, in_process=args.in_process, prediction=args.prediction, localization=localization)
+    perception = getattr(args, "perception", True)
+    results = evaluate(
+        runs,
+        agents,
+        in_process=args.in_process,
+        prediction=args.prediction,
+        localization=localization,
+        perception=perception,
+    )
     for agent, metrics in results.items():
         where = "in process" if args.in_process else "over Zenoh, lockstep"
         pred = ", map-based prediction" if args.prediction else ", constant-velocity obstacles"
         pred += ", estimated ego state" if localization else ", true ego state"
+        pred += ", perceived objects and lights" if perception else ", true objects and lights"
         print(f"\n== agent: {agent} ({where}{pred}) ==")
         print(format_table(metrics))
         print(f"real-time factor per scenario: {rtf_table(metrics)}")

@@ -96,6 +96,37 @@ class SimRun:
         """Running (or, once finished, final) scores."""
         return self.keeper.metrics()
 
+    def perception_sensors(self, *, lidar: bool = True, camera: bool = True) -> list[tuple[int, Callable[[], object]]]:
+        """(every k ticks, make the message) of the LiDAR (LidarSweep) and the front camera (CameraImage).
+
+        Call a maker at ticks k with `tick_index % every == 0`, after `advance`: it senses the world there."""
+        out: list[tuple[int, Callable[[], object]]] = []
+        sid, world = self.session, self.world
+        if lidar:
+            from services.simulator.sensors.lidar import Lidar, LidarConfig
+            from services.simulator.world.buildings import statics_for
+
+            sensor = Lidar(LidarConfig(), statics_for(world.roadmap), seed=self.seed)
+            out.append(
+                (
+                    max(1, round(sensor.config.period / DT)),
+                    lambda: sensor.sweep_message(
+                        sensor.scan_world(world), session=sid, tick=world.tick, stamp_end=world.time
+                    ),
+                )
+            )
+        if camera:
+            from services.simulator.sensors.camera import camera_for
+
+            cam = camera_for(world)
+            out.append(
+                (
+                    max(1, round(cam.config.period / DT)),
+                    lambda: cam.image_message(cam.render_world(world), session=sid, tick=world.tick, stamp=world.time),
+                )
+            )
+        return out
+
 
 class InProcessLocalization:
     """The localization core fed with a run's navigation sensors: `localize` of PipelineAgent, in process.
@@ -114,6 +145,49 @@ class InProcessLocalization:
         if est is not None:
             self.estimates.append((est, self.run.ground_truth().ego))
         return est
+
+
+class InProcessPerception:
+    """The perception cores fed with a run's LiDAR and camera: `perceive` of PipelineAgent, in process.
+
+    Called once per frame with the frame the agent sees (its ego already the localization estimate when
+    localization runs): at sensor ticks it senses the world (the simulator's side: LiDAR sweep, JPEG
+    camera image, exactly the messages the service publishes), runs the detector + tracker and the
+    traffic-light recogniser with the agent's ego pose, and returns the frame rebuilt from their outputs
+    (:func:`services.perception.world_view.perceived_frame`). `timing` collects (stage, seconds)."""
+
+    def __init__(self, run: SimRun, *, lidar: bool = True, camera: bool = True, detector=None) -> None:
+        from services.perception.lights.recognizer import LightRecognizer
+        from services.perception.pipeline import Perception
+
+        self.run = run
+        self.sensors = run.perception_sensors(lidar=lidar, camera=camera)
+        self.core = Perception(detector)
+        self.lights = LightRecognizer(run.world.roadmap, run.route) if camera else None
+        self.tracks = None
+        self.observations = None
+        self.timing: dict[str, list[float]] = {"sense": [], "tracks": [], "lights": []}
+
+    def __call__(self, frame: GroundTruth) -> GroundTruth:
+        from schemas.perception import LidarSweep
+        from services.perception.world_view import perceived_frame
+
+        k = self.run.tick_index
+        pose = (frame.ego.x, frame.ego.y, frame.ego.yaw)
+        for every, make in self.sensors:
+            if k % every:
+                continue
+            t0 = time.perf_counter()
+            msg = make()
+            t1 = time.perf_counter()
+            self.timing["sense"].append(t1 - t0)
+            if isinstance(msg, LidarSweep):
+                _, self.tracks = self.core.process(msg, pose)
+                self.timing["tracks"].append(time.perf_counter() - t1)
+            elif self.lights is not None:
+                self.observations = self.lights.observe(msg, pose)
+                self.timing["lights"].append(time.perf_counter() - t1)
+        return perceived_frame(frame, self.tracks, self.observations)
 
 
 Agent = Callable[[GroundTruth], AgentCommand | None]

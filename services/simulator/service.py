@@ -72,30 +72,17 @@ def _wait_for_agent(rt: bus.ServiceRuntime, service: str, timeout: float) -> boo
 
 def _perception_sensors(run: SimRun, rt: bus.ServiceRuntime, config: SimulatorConfig) -> list:
     """(every k ticks, publish()) for the LiDAR and the camera when the config asks for them."""
-    out = []
-    sid, world = run.session, run.world
-    if config.lidar:
-        from services.simulator.sensors.lidar import Lidar, LidarConfig
-        from services.simulator.world.buildings import statics_for
-
-        lidar = Lidar(LidarConfig(), statics_for(world.roadmap), seed=run.seed)
-        pub = rt.publisher(keys.session_lidar(sid), block=True)
-
-        def sweep() -> None:
-            scan = lidar.scan_world(world)
-            pub.put(lidar.sweep_message(scan, session=sid, tick=world.tick, stamp_end=world.time))
-
-        out.append((max(1, round(lidar.config.period / DT)), sweep))
+    pubs = {"LidarSweep": rt.publisher(keys.session_lidar(run.session), block=True)} if config.lidar else {}
     if config.camera:
-        from services.simulator.sensors.camera import camera_for
+        pubs["CameraImage"] = rt.publisher(keys.session_camera(run.session), block=True)
+    out = []
+    for every, make in run.perception_sensors(lidar=config.lidar, camera=config.camera):
 
-        cam = camera_for(world)
-        cam_pub = rt.publisher(keys.session_camera(sid), block=True)
+        def publish(make=make) -> None:
+            msg = make()
+            pubs[type(msg).__name__].put(msg)
 
-        def image() -> None:
-            cam_pub.put(cam.image_message(cam.render_world(world), session=sid, tick=world.tick, stamp=world.time))
-
-        out.append((max(1, round(cam.config.period / DT)), image))
+        out.append((every, publish))
     return out
 
 

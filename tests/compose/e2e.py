@@ -49,6 +49,10 @@ EXPECTED_CHANNELS = {
     "planner/reply",
     "predictions",
     "localization/estimate",
+    "sensors/lidar",
+    "sensors/camera",
+    "perception/tracks",
+    "perception/lights",
 }
 
 

@@ -15,7 +15,6 @@ from collections import Counter
 from pathlib import Path
 
 import cv2
-import msgspec
 import numpy as np
 import pytest
 from mcap.reader import make_reader
@@ -23,7 +22,7 @@ from mcap.reader import make_reader
 from paas.maps.towns import maps_dir
 from schemas.planner import PlanReply, PlanRequest
 from schemas.session import GroundTruth, PredictionSet
-from services.recorder.core import message_type_of, read_messages
+from services.recorder.core import messages_of_type
 from services.recorder.render import bgr
 from services.recorder.scene import EGO_COLOR, RED
 from tests.contract.test_replay import recorded_scenario
@@ -39,15 +38,6 @@ pytestmark = [
 @pytest.fixture(scope="module")
 def recording(router: Router, planner: ServiceProcess, tmp_path_factory: pytest.TempPathFactory) -> Path:
     return recorded_scenario(router, tmp_path_factory.getbasetemp())
-
-
-def _messages(path: Path, message_type: type) -> list:
-    out = []
-    for _, channel, message in read_messages(path):
-        known = message_type_of(channel.topic)
-        if known is not None and known[1] is message_type:
-            out.append(msgspec.msgpack.decode(message.data, type=message_type))
-    return out
 
 
 def _entity(scene_update: bytes) -> dict[int, list]:
@@ -66,9 +56,9 @@ def test_export_writes_foxglove_schemas_with_one_message_per_source_frame(record
         paas_command("export", "foxglove", str(recording), str(out)), capture_output=True, text=True, timeout=150
     )
     assert done.returncode == 0, done.stderr[-3000:]
-    truths, requests = _messages(recording, GroundTruth), _messages(recording, PlanRequest)
-    replies = _messages(recording, PlanReply)
-    prediction_sets = _messages(recording, PredictionSet)
+    truths, requests = messages_of_type(recording, GroundTruth), messages_of_type(recording, PlanRequest)
+    replies = messages_of_type(recording, PlanReply)
+    prediction_sets = messages_of_type(recording, PredictionSet)
     with open(out, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
@@ -77,8 +67,8 @@ def test_export_writes_foxglove_schemas_with_one_message_per_source_frame(record
         schema_of = {c.topic: summary.schemas[c.schema_id].name for c in channels.values()}
         counts = {channels[cid].topic: n for cid, n in summary.statistics.channel_message_counts.items()}
         assert all(c.message_encoding == "protobuf" for c in channels.values())
-        actors = [m.data for _, _, m in reader.iter_messages(topics=["/actors"])]
-        candidates = [m.data for _, _, m in reader.iter_messages(topics=["/planner/candidates"])]
+        actors = [m.data for _, _, m in reader.itermessages_of_type(topics=["/actors"])]
+        candidates = [m.data for _, _, m in reader.itermessages_of_type(topics=["/planner/candidates"])]
     scene_topics = ["/map", "/route", "/actors", "/traffic_lights", "/predictions", "/reference_path"]
     scene_topics += ["/planner/candidates", "/planner/trajectory"]
     assert schema_of == {**dict.fromkeys(scene_topics, "foxglove.SceneUpdate"), "/tf": "foxglove.FrameTransforms"}
@@ -122,7 +112,7 @@ def test_render_png_and_mp4_of_the_recording(recording: Path, tmp_path: Path) ->
         timeout=100,
     )
     assert done.returncode == 0, done.stderr[-3000:]
-    sim_time = _messages(recording, GroundTruth)[-1].stamp
+    sim_time = messages_of_type(recording, GroundTruth)[-1].stamp
     cap = cv2.VideoCapture(str(mp4))
     frames = cap.get(cv2.CAP_PROP_FRAME_COUNT)
     cap.release()

@@ -53,7 +53,9 @@ def test_sweeps_in_tracks_out_and_bad_sweeps_answered_with_errors():
         sub_d = sess.declare_subscriber(keys.session_detections(SID), lambda smp: dets.put(smp.payload.to_bytes()))
         proc = ServiceProcess(
             "perception",
-            paas_command("perception", "--session", SID, "--connect", stack.endpoint, "--instance", "perc-1"),
+            paas_command(
+                "perception", "--session", SID, "--connect", stack.endpoint, "--instance", "perc-1", "--no-camera"
+            ),
         )
         try:
             stack.watch.wait_for(keys.alive("perception", "perc-1"), timeout=30.0, proc=proc)
@@ -113,7 +115,9 @@ def test_simulator_lidar_feeds_the_perception_service_in_closed_loop():
         procs = [
             ServiceProcess(
                 "perception-sim",
-                paas_command("perception", "--session", sid, "--connect", stack.endpoint, "--instance", "perc-s"),
+                paas_command(
+                    "perception", "--session", sid, "--connect", stack.endpoint, "--instance", "perc-s", "--no-camera"
+                ),
             )
         ]
         try:

@@ -14,7 +14,7 @@ from paas.runner import compose as rc
 
 REPO = Path(__file__).resolve().parents[2]
 COMPOSE = REPO / "compose.yaml"
-SERVICES = {"router", "planner", "recorder", "simulator", "prediction", "localization", "pipeline"}
+SERVICES = {"router", "planner", "recorder", "simulator", "prediction", "localization", "perception", "pipeline"}
 
 
 @pytest.fixture(scope="module")
@@ -63,6 +63,7 @@ def test_healthchecks_check_the_liveliness_token_of_the_service_itself(services)
         "simulator": "simulator",
         "prediction": "prediction",
         "localization": "localization",
+        "perception": "perception",
         "pipeline": "pipeline",
     }
     for name, svc in services.items():
@@ -86,11 +87,13 @@ def test_start_order_follows_healthy_dependencies(services):
         "simulator",
         "prediction",
         "localization",
+        "perception",
         "pipeline",
     ]
     # the recorder is up before the first tick, the pipeline (which starts the clock) last
     assert {"planner", "recorder"} <= set(deps["simulator"])
-    assert {"planner", "prediction", "localization"} <= set(deps["pipeline"])
+    assert {"planner", "prediction", "localization", "perception"} <= set(deps["pipeline"])
+    assert {"--lidar", "--camera"} <= set(services["simulator"]["command"]), "the sensors perception reads"
 
 
 def test_one_shot_services_and_restart_policies(services):
@@ -100,7 +103,7 @@ def test_one_shot_services_and_restart_policies(services):
         "only the simulator exits"
     )
     assert services["recorder"]["restart"] == "no", "a restart would replace the recording"
-    for name in ("router", "planner", "prediction", "localization"):
+    for name in ("router", "planner", "prediction", "localization", "perception"):
         assert services[name]["restart"] == "unless-stopped", name
 
 

@@ -169,6 +169,7 @@ class LightRecognizer:
             ob = TrafficLightObservation(
                 signal=sig.id,
                 junction=entry.junction,
+                lane=entry.connector,
                 state="unknown",
                 stop_x=sx,
                 stop_y=sy,

@@ -8,9 +8,13 @@ failure, a planner exception or an error reply all become a braking fallback com
 
 `localize` (optional; called once per frame) gives the localization filter's newest EgoEstimate:
 when set, the ego state comes from the estimate, never from `GroundTruth.ego` (the frame's actors
-still do, until perception). While there is no estimate, it is not converged or older than
+come from `perceive` when set, else from the frame). While there is no estimate, it is not converged or older than
 `max_input_age_s`, the agent holds the ego still (an empty trajectory: brake and hold the wheel; counted
 `localizing`).
+
+`perceive` (optional; called once per frame, after `localize`) gives the frame as perception sees it
+(:func:`services.perception.world_view.perceived_frame`: actors from tracks, lights from the camera) or a
+string saying why there is none (stale or missing outputs: the agent brakes, counted `perception_stale`).
 """
 
 from __future__ import annotations
@@ -61,13 +65,16 @@ class PipelineAgent:
         on_reply: Callable[[PlanReply], None] | None = None,
         predict: Callable[[GroundTruth], tuple[Mapping[str, Sequence[Prediction]], float] | None] | None = None,
         localize: Callable[[GroundTruth], EgoEstimate | None] | None = None,
+        perceive: Callable[[GroundTruth], GroundTruth | str] | None = None,
     ) -> None:
         self.core, self.plan, self.fallback_decel = core, plan, fallback_decel
         self.predict = predict
         self.localize = localize
+        self.perceive = perceive
         self.on_request, self.on_reply = on_request, on_reply
         self.counts = {"frames": 0, "planned": 0, "held": 0, "fallback": 0, "safe_stop": 0, "errors": 0}
         self.counts["localizing"] = 0
+        self.counts["perception_stale"] = 0
         self._last: AgentCommand | None = None
         self._estimate: EgoEstimate | None = None
 
@@ -92,6 +99,13 @@ class PipelineAgent:
                     source="pipeline",
                     note=waiting,
                 )
+        if self.perceive is not None:
+            seen = self.perceive(gt)
+            if isinstance(seen, str):  # perception's outputs are missing or stale: nothing to plan around
+                self.counts["perception_stale"] += 1
+                self._last = None
+                return self._brake(gt, seen)
+            gt = seen
         held = self._hold(gt, now)
         if held is not None:
             return held

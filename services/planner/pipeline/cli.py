@@ -27,6 +27,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         dest="ego_source",
         help="ego state from the localization estimate or ground truth (default auto: the estimate when it runs)",
     )
+    p.add_argument(
+        "--objects-source",
+        choices=("auto", "perception", "ground_truth"),
+        dest="objects_source",
+        help="actors and light states from the perception service or ground truth (default auto: perception when it runs)",
+    )
     p.set_defaults(func=_run)
 
 
@@ -34,5 +40,14 @@ def _run(args: argparse.Namespace) -> int:
     from services.planner.pipeline.service import main
 
     return cli_args.run_service(
-        args, SERVICE, PipelineConfig, main, "session", "planner_timeout_s", "speed_cap", "agent", "ego_source"
+        args,
+        SERVICE,
+        PipelineConfig,
+        main,
+        "session",
+        "planner_timeout_s",
+        "speed_cap",
+        "agent",
+        "ego_source",
+        "objects_source",
     )

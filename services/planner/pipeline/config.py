@@ -6,8 +6,7 @@ import dataclasses
 from dataclasses import field
 from typing import Literal
 
-from paas import bus
-from paas.config import about, at_least, each, instance_of, positive, session_id
+from paas.config import about, at_least, connect_field, instance_field, positive, session_field
 from paas.log import LogLevel
 from services.planner.pipeline.core import CoreConfig
 
@@ -18,14 +17,9 @@ SERVICE = "pipeline"
 class PipelineConfig(CoreConfig):
     """What the adapter needs (session, router, timeouts); the inherited fields tune the core."""
 
-    session: str = field(metadata=about("simulation session id (required)", session_id()))
-    connect: list[str] = field(
-        default_factory=list,
-        metadata=about(
-            f"router endpoints (empty: ${bus.CONNECT_ENV} or {bus.DEFAULT_CONNECT})", each(bus.check_endpoint)
-        ),
-    )
-    instance: str = field(default_factory=bus.default_instance, metadata=about("instance id", instance_of(SERVICE)))
+    session: str = session_field("simulation session id (required)")
+    connect: list[str] = connect_field()
+    instance: str = instance_field(SERVICE)
     connect_timeout: float = field(
         default=0.0, metadata=about("seconds to keep retrying the router at start-up", at_least(0.0))
     )
@@ -52,6 +46,26 @@ class PipelineConfig(CoreConfig):
     estimate_wait_s: float = field(
         default=0.2,
         metadata=about("wait this long for the estimate of a frame's stamp, then use the newest", at_least(0.0)),
+    )
+    objects_source: Literal["auto", "perception", "ground_truth"] = field(
+        default="auto",
+        metadata=about(
+            "actors and traffic-light states from the perception service (tracks, camera light observations) or "
+            "from GroundTruth; auto: perception whenever a perception service is alive or its outputs arrive"
+        ),
+    )
+    perception_wait_s: float = field(
+        default=0.3,
+        metadata=about(
+            "lockstep: when a sweep / image is due at a frame's stamp, wait this long for its perception outputs",
+            at_least(0.0),
+        ),
+    )
+    perception_max_age_s: float = field(
+        default=0.5, metadata=about("perception outputs older than this (sim time) make the agent brake", positive)
+    )
+    perception_lights: bool = field(
+        default=True, metadata=about("require the camera's light observations too (false: no camera, no lights)")
     )
     log_level: LogLevel = field(default="info", metadata=about("log level"))
     stats_interval: float = field(default=10.0, metadata=about("seconds between progress log lines", positive))

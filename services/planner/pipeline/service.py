@@ -6,6 +6,10 @@ Per session `sid` (keys from schemas.keys):
        `session_ego_estimate(sid)` (EgoEstimate: the ego state whenever the localization service runs,
        `ego_source`; each frame waits up to `estimate_wait_s` for the estimate of its stamp; the ego is
        held still while there is none or it has not converged),
+       `session_tracks(sid)` / `session_light_observations(sid)` (TrackedObjects / LightObservations: the
+       actors and traffic-light states whenever the perception service runs, `objects_source`; in lockstep
+       a frame whose sweep is due waits up to `perception_wait_s` for them; missing or stale outputs
+       make the agent brake),
        `session_map(sid)` (queried once: MapReply.xodr parsed from text),
        `session_route(sid)` (subscribed, and queried at start-up);
   out  `session_planner_request(sid)` / `session_planner_reply(sid)` (every request and reply, for replays),
@@ -25,8 +29,11 @@ from paas import bus
 from paas.log import setup_logging
 from paas.maps import RoadMap, parse_xodr
 from schemas import keys
+from schemas.camera import LightObservations
 from schemas.navigation import EgoEstimate
-from schemas.session import AgentCommand, GroundTruth, MapReply, MapRequest, PredictionSet, Route, Tick
+from schemas.perception import TrackedObjects
+from schemas.session import AgentCommand, GroundTruth, PredictionSet, Route, Tick
+from services.perception.world_view import PerceptionFeed
 from services.planner.client import PlannerClient
 from services.planner.pipeline.agent import PipelineAgent
 from services.planner.pipeline.baseline import baseline_plan
@@ -82,10 +89,14 @@ class Pipeline:
         self._estimate: EgoEstimate | None = None
         self._estimate_cond = threading.Condition()
         self.use_estimate = config.ego_source == "estimate"
+        self.feed = PerceptionFeed(max_age_s=config.perception_max_age_s, lights=config.perception_lights)
+        self.use_perception = config.objects_source == "perception"
+        self.lockstep = True
 
     # -- callbacks (Zenoh threads: never block) --------------------------------------------
     def _on_tick(self, tick: Tick) -> None:
         self.clock = tick.stamp if self.clock is None else max(self.clock, tick.stamp)
+        self.lockstep = tick.lockstep
         if tick.state == "finished" and self.config.exit_when_finished:
             self.rt.request_stop("session finished")
 
@@ -123,46 +134,37 @@ class Pipeline:
             est = self._estimate
         return est if est is None or est.stamp <= gt.stamp + 1e-6 else None
 
+    def _on_tracks(self, msg: TrackedObjects) -> None:
+        self.feed.on_tracks(msg)
+        self._perception_arrives()
+
+    def _on_lights(self, msg: LightObservations) -> None:
+        self.feed.on_lights(msg)
+        self._perception_arrives()
+
+    def _perception_arrives(self) -> None:
+        if self.config.objects_source == "auto" and not self.use_perception:
+            log.info("perception outputs arrive: planning around tracked objects and observed lights")
+            self.use_perception = True
+
+    def _perceive(self, gt: GroundTruth) -> GroundTruth | str:
+        return self.feed.frame(gt, self.config.perception_wait_s if self.lockstep else 0.0)
+
     def _on_ground_truth(self, gt: GroundTruth) -> None:
         self._latest.put(gt)
 
     # -- start-up ------------------------------------------------------------------------------
-    def _retry(self, what: str, fetch, deadline: float):
-        """Call `fetch()` until it returns non-None, the deadline passes or a stop is requested."""
-        delay = 0.2
-        while not self.rt.stopping:
-            try:
-                result = fetch()
-                if result is not None:
-                    return result
-            except bus.BusError as exc:
-                log.info("waiting for the %s: %s", what, exc)
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"no {what} for session {self.sid} within {self.config.startup_timeout_s:g} s")
-            time.sleep(delay)
-            delay = min(delay * 2.0, 2.0)
-        return None
-
-    def _fetch_map(self) -> RoadMap | None:
-        (reply,) = bus.query(
-            self.rt.session, keys.session_map(self.sid), MapRequest(), MapReply, timeout=self.config.map_timeout_s
-        )[:1]
-        if reply.status != "ok" or not reply.xodr:
-            detail = reply.error.message if reply.error else "empty map"
-            raise bus.QueryFailedError(f"map of session {self.sid}: {reply.status}: {detail}")
-        road_map = load_road_map(reply.xodr)
-        log.info("map %s: %d lanes, %d signals", reply.town or "?", len(road_map.lanes), len(road_map.signals))
-        return road_map
-
-    def _fetch_route(self) -> Route | None:
-        if self._route is not None:
-            return self._route
-        (route,) = bus.query(
-            self.rt.session, keys.session_route(self.sid), b"", Route, timeout=self.config.map_timeout_s
-        )[:1]
+    def _load(self, deadline: float) -> tuple[RoadMap | None, Route | None]:
+        """The session's map and route (the route subscription may deliver it first), or None when stopped."""
+        cfg, rt, sid = self.config, self.rt, self.sid
+        road_map = bus.fetch_road_map(rt, sid, timeout=cfg.map_timeout_s, deadline=deadline)
+        if road_map is None:
+            return None, None
+        log.info("map: %d lanes, %d signals", len(road_map.lanes), len(road_map.signals))
+        route = self._route or bus.fetch_route(rt, sid, timeout=cfg.map_timeout_s, deadline=deadline)
         if self._route is None:
             self._route = route
-        return self._route
+        return road_map, self._route
 
     # -- per frame -----------------------------------------------------------------------------
     def handle(self, gt: GroundTruth) -> AgentCommand:
@@ -175,6 +177,7 @@ class Pipeline:
                 self.core = PipelineCore(self.road_map, route, self.config)
                 self.agent.core = self.core
         self.agent.localize = self._localize if self.use_estimate else None
+        self.agent.perceive = self._perceive if self.use_perception else None
         command = self.agent(gt, now=self.clock)
         self.cmd_pub.put(command)
         return command
@@ -204,8 +207,7 @@ class Pipeline:
         self.rep_pub = rt.publisher(keys.session_planner_reply(sid), block=True)
         self.planner = PlannerClient(session=rt.session, timeout=cfg.planner_timeout_s)
         deadline = time.monotonic() + cfg.startup_timeout_s
-        self.road_map = self._retry("map", self._fetch_map, deadline)
-        route = self._retry("route", self._fetch_route, deadline)
+        self.road_map, route = self._load(deadline)
         if self.road_map is None or route is None:
             return rt.stop_reason or "stopped during start-up"
         if route.session not in ("", sid):
@@ -230,7 +232,13 @@ class Pipeline:
             rt.subscribe(keys.session_ego_estimate(sid), EgoEstimate, self._on_estimate)
             if cfg.ego_source == "auto" and bus.alive_instances(rt.session, "localization", timeout=1.0):
                 self.use_estimate = True
+        if cfg.objects_source != "ground_truth":
+            rt.subscribe(keys.session_tracks(sid), TrackedObjects, self._on_tracks)
+            rt.subscribe(keys.session_light_observations(sid), LightObservations, self._on_lights)
+            if cfg.objects_source == "auto" and bus.alive_instances(rt.session, "perception", timeout=1.0):
+                self.use_perception = True
         log.info("ego state from %s", "the localization estimate" if self.use_estimate else "ground truth (for now)")
+        log.info("objects and lights from %s", "perception" if self.use_perception else "ground truth (for now)")
         rt.subscribe(keys.session_ground_truth(sid), GroundTruth, self._on_ground_truth)
         worker = threading.Thread(target=self._work, name="pipeline-worker", daemon=True)
         worker.start()
@@ -238,7 +246,7 @@ class Pipeline:
         log.info("planning for session %s, alive at %s", sid, token)
 
         def report() -> None:
-            log.info("frames %s, skipped %d", self.counts, self._latest.skipped)
+            log.info("frames %s, skipped %d, perception %s", self.counts, self._latest.skipped, self.feed.counts)
 
         reason = rt.wait(tick=report, every=cfg.stats_interval)
         worker.join(timeout=max(2.0, cfg.planner_timeout_s + 1.0))

@@ -66,4 +66,4 @@ def test_worker_keeps_only_the_newest_sweep():
 def test_config_rejects_an_unknown_pose_source():
     with pytest.raises(ConfigError, match="pose_source"):
         load_config(PerceptionConfig, SERVICE, env={}, overrides={"session": "s1", "pose_source": "magic"})
-    assert load_config(PerceptionConfig, SERVICE, env={}, overrides={"session": "s1"}).pose_source == "ground_truth"
+    assert load_config(PerceptionConfig, SERVICE, env={}, overrides={"session": "s1"}).pose_source == "auto"
