@@ -563,6 +563,7 @@ class _Context:
         st = self.st
         one_kd = 1.0 - float(self.ref.sample(st.s)[3]) * st.d
         dtheta = float(self.start_cart.yaw) - float(self.ref.sample(st.s)[2])
+        dtheta = (dtheta + np.pi) % (2.0 * np.pi) - np.pi  # yaws come unwrapped (e.g. a stitched plan's)
         d_s0 = one_kd * np.tan(np.clip(dtheta, -1.2, 1.2))
         idx_T = np.clip(np.round(T / self.dt).astype(int), 0, self.K - 1)
         S = s[np.arange(s.shape[0]), idx_T] - st.s
