@@ -134,6 +134,8 @@ def _report(sweeps: dict, detector: str, det: DetectionScore, trk: TrackingScore
             f"{lo:.0f}-{'inf' if math.isinf(hi) else f'{hi:.0f}'}m": {
                 "positives": det.count(kind, lo, hi),
                 "ap": det.ap(kind, lo, hi),
+                "precision": det.precision_recall(kind, lo, hi)[0],
+                "recall": det.precision_recall(kind, lo, hi)[1],
             }
             for lo, hi in RANGE_BINS
         }
@@ -213,7 +215,8 @@ def format_report(res: dict) -> str:
             f" {d['centre_precision']:>6.3f} {d['centre_recall']:>6.3f}"
         )
         for b, v in d["bins"].items():
-            out.append(f"{'':<11} {b:<9} {v['positives']:>5} {v['ap']:>6.3f}")
+            pr = f" {v['precision']:>6.3f} {v['recall']:>6.3f}" if "precision" in v else ""
+            out.append(f"{'':<11} {b:<9} {v['positives']:>5} {v['ap']:>6.3f}{pr}")
     out.append("(AP / P / R at BEV IoU 0.5 vehicles, 0.3 pedestrians; 'ctr': centre within 2 m / 1 m)")
     t = res["tracking"]
     out += [

@@ -9,7 +9,8 @@ clusters and candidate angles:
 2. **Ground removal** (after Zermas et al. 2017, "ground plane fitting"): a plane z = a x + b y + c is
    fitted by least squares to the lowest points (initial seeds: z < `seed_height`) and refitted to the
    points within `ground_band` of it, `ground_iterations` times; points more than `ground_height` above
-   the final plane are obstacles.
+   the final plane are obstacles. For grazing rays the band shrinks (:func:`ground_threshold`): a far
+   car's bumper under the lowest ground-reaching ring is only ~0.1 m up but metres short of the ground.
 3. **Clustering**: the obstacle points below `max_obstacle_z` are binned into a BEV occupancy grid of
    `cell` metres, dilated by `link` cells (beyond `link_range`; gaps up to 2 link + 1 cells join, so
    sparse far rings and dropped returns do not split an object) and its 8-connected components
@@ -17,13 +18,16 @@ clusters and candidate angles:
 4. **Rejection**: clusters with fewer than `min_points` points, a BEV extent above `max_extent` (walls,
    building facades) or lying under any point higher than `max_height` (buildings, poles) are dropped.
    Two people walking side by side (joined by the grid) are split at the widest empty stretch along
-   their principal axis (:func:`split_walkers`).
+   their principal axis (:func:`split_walkers`); groups of people (or a person touching a car) by their
+   separate upper bodies on a finer grid (:func:`split_crowds`).
 5. **L-shape fitting** (Zhang et al. 2017, "Efficient L-shape fitting for vehicle detection using laser
    scanners", closeness criterion): for every candidate heading theta in [0, 90) deg at `angle_step`,
    each point's distance to the nearer of the two rectangle edges along e1 and e2 is d, and the score is
    sum(1 / max(d, d0)); the best theta gives the rectangle (all clusters and angles in one array pass).
-6. **Classes by size and height** (:func:`classify`): pedestrian (footprint <= 1.2 x 1 m, 0.9-2.2 m
-   tall), cyclist (1.2-2.2 m long, 0.3-1 m wide, 1.55-2.2 m tall: a rider's head is above a car's roof),
+6. **Classes by size and height** (:func:`classify`): pedestrian (footprint <= 1.2 x 1 m, up to 2.2 m
+   tall, and able to reach PED_MIN_TOP: a small piece the next ring up passed over is lower than a
+   person, i.e. a far car's back or corner, and is a vehicle), cyclist (1.2-2.2 m long, 0.3-1 m wide,
+   1.55-2.2 m tall: a rider's head is above a car's roof),
    vehicle (otherwise, up to `max_extent`); the rest is dropped. Far away only one or two rings reach an
    object, so the minimum-height tests use the highest the object can be without the next channel up
    having hit it (top return + range x vertical resolution).
@@ -33,10 +37,12 @@ clusters and candidate angles:
    centre is put half a body behind the centroid of its (near-side) points. A cluster that "floats"
    (the next channel below its lowest return passes above `max_floor` there and saw nothing) is, at a
    vehicle's size, a car's roof line seen apart from its back and is dropped; a floating pedestrian is a
-   body behind a car and is kept. Confidence grows with the points: 1 - exp(-n / n0) per class.
+   body behind a car and is kept. Boxes whose centre ends up beyond `max_range` are dropped.
+   Confidence (:func:`confidence`) grows with the points, 1 - exp(-n / n0) per class, and for vehicles
+   with the share of the prior box actually seen (AP ranks by it: well-seen boxes first).
 7. **Duplicates** (a side split by an occluder): greedy non-maximum suppression per class by point count
-   (BEV IoU > 0.05 or centre inside a kept box); small non-vehicle fragments inside a vehicle's box are
-   dropped.
+   (BEV IoU > 0.05 or centre inside a kept box); small non-vehicle fragments (<= FRAGMENT_POINTS points)
+   inside a vehicle's box are dropped.
 """
 
 from __future__ import annotations
@@ -54,6 +60,10 @@ PRIOR = {"vehicle": (4.5, 1.8), "pedestrian": (0.5, 0.5), "cyclist": (1.8, 0.6)}
 """Expected (length, width) per class, m (the simulator's actors; CARLA's are similar)."""
 N0 = {"vehicle": 12.0, "pedestrian": 4.0, "cyclist": 6.0}
 """Points at which the confidence reaches 1 - 1/e, per class."""
+PED_MIN_TOP = 1.7
+"""m: a pedestrian is at least this tall (the simulator's are 1.8 m; its cars 1.5 m)."""
+VEHICLE_PART = 0.3
+"""m: the shortest visible piece of a vehicle kept (a far car's corner under one ring)."""
 
 
 @dataclass(frozen=True)
@@ -65,13 +75,16 @@ class DetectorConfig:
     ground_band: float = 0.15  # m: points this close to the plane refit it
     ground_iterations: int = 2
     ground_height: float = 0.15  # m above the plane: obstacle points
+    ground_range_margin: float = 2.0  # m: a grazing ray stopped this much short of the ground is an obstacle
+    min_ground_height: float = 0.05  # m: the height band never shrinks below this (see ground_threshold)
     max_obstacle_z: float = 3.0  # m above the plane: points clustered
     cell: float = 0.2  # m, BEV grid
     link: int = 1  # cells of dilation before labelling: gaps up to (2 link + 1) cells join
     link_range: float = 0.0  # m: dilation only beyond this range (0: everywhere; near, the dense returns need none)
     min_points: int = 3
     max_extent: float = 9.0  # m, longest BEV side of a kept cluster
-    max_height: float = 3.2  # m, tallest point of a kept cluster
+    max_height: float = 3.0  # m, tallest point of a kept cluster (= max_obstacle_z: nothing in between is unseen)
+    max_vehicle_width: float = 3.0  # m, widest visible vehicle rectangle kept
     max_floor: float = 0.9  # m: a cluster the next channel down would have hit above this "floats"
     angle_step_deg: float = 2.0
     closeness_d0: float = 0.02  # m
@@ -126,8 +139,11 @@ def to_body(points: np.ndarray, mount: Extrinsics) -> np.ndarray:
     return np.column_stack((mount.x + c * x - s * y, mount.y + s * x + c * y, mount.z + z))
 
 
-def fit_ground(xyz: np.ndarray, cfg: DetectorConfig) -> tuple[np.ndarray, tuple[float, float, float]]:
-    """Boolean ground mask and the plane (a, b, c), z = a x + b y + c (see the module doc)."""
+def fit_ground(
+    xyz: np.ndarray, cfg: DetectorConfig, sensor_z: float = 0.0
+) -> tuple[np.ndarray, tuple[float, float, float]]:
+    """Boolean ground mask and the plane (a, b, c), z = a x + b y + c (see the module doc); `sensor_z`:
+    the sensor's height in the frame of `xyz` (0: a fixed `ground_height` band)."""
     plane = (0.0, 0.0, 0.0)
     seeds = xyz[:, 2] < cfg.seed_height
     for _ in range(cfg.ground_iterations):
@@ -139,7 +155,23 @@ def fit_ground(xyz: np.ndarray, cfg: DetectorConfig) -> tuple[np.ndarray, tuple[
         plane = (float(sol[0]), float(sol[1]), float(sol[2]))
         seeds = np.abs(xyz[:, 2] - (plane[0] * xyz[:, 0] + plane[1] * xyz[:, 1] + plane[2])) < cfg.ground_band
     height = xyz[:, 2] - (plane[0] * xyz[:, 0] + plane[1] * xyz[:, 1] + plane[2])
-    return height <= cfg.ground_height, plane
+    return height <= ground_threshold(xyz, sensor_z, cfg), plane
+
+
+def ground_threshold(xyz: np.ndarray, sensor_z: float, cfg: DetectorConfig) -> np.ndarray:
+    """Per point, the height above the plane below which it is ground, m.
+
+    A ray descending with slope s = (sensor z - z) / r that hits the ground at all would have gone on to
+    r + dz / s: near the horizon (far rings) a car's bumper only `ground_range_margin` short of the
+    ray's ground point is just s x margin above the plane (0.1 m at 64 m for the -1.6 deg ring), inside
+    the usual height band. So the band is `ground_height` (steep rays) shrinking to s x margin (grazing
+    rays), never below `min_ground_height` (plane and range noise).
+    """
+    if cfg.ground_range_margin <= 0 or sensor_z <= 0:
+        return np.full(len(xyz), cfg.ground_height)
+    r = np.maximum(np.hypot(xyz[:, 0], xyz[:, 1]), 1e-6)
+    slope = np.maximum(sensor_z - xyz[:, 2], 0.0) / r
+    return np.clip(slope * cfg.ground_range_margin, cfg.min_ground_height, cfg.ground_height)
 
 
 def cluster(points: np.ndarray, mount: Extrinsics, cfg: DetectorConfig | None = None) -> Clusters:
@@ -150,7 +182,7 @@ def cluster(points: np.ndarray, mount: Extrinsics, cfg: DetectorConfig | None = 
         (np.abs(xyz[:, 0]) <= 0.5 * cfg.ego_length + 0.3) & (np.abs(xyz[:, 1]) <= 0.5 * cfg.ego_width + 0.3)
     )
     xyz = xyz[keep]
-    ground, plane = fit_ground(xyz, cfg)
+    ground, plane = fit_ground(xyz, cfg, mount.z)
     obs = xyz[~ground]
     obs[:, 2] -= plane[0] * obs[:, 0] + plane[1] * obs[:, 1] + plane[2]
     n = math.ceil(2 * cfg.max_range / cfg.cell) + 1
@@ -254,6 +286,49 @@ def split_walkers(xyz: np.ndarray, cid: np.ndarray, k: int, gap: float = 0.15) -
     return cid, k
 
 
+def split_crowds(
+    xyz: np.ndarray, cid: np.ndarray, k: int, cell: float = 0.1, near: float = 30.0
+) -> tuple[np.ndarray, int]:
+    """Split clusters that are several people (or a person and a car) touching in the BEV grid.
+
+    Candidates: clusters within `near` m (dense returns), >= 1.2 m long, whose top return is at
+    least PED_MIN_TOP - 0.1 (taller than a car's roof; a car's cabin alone is one part). Their points
+    above 1 m (upper bodies, a car's cabin) are labelled again on a finer `cell` grid without dilation;
+    with two or more parts of >= 3 points, every point of the cluster goes to the nearest part (BEV).
+    Loops over the few candidates. Limit: where no ring passes above ~1.6 m on the group (e.g. 15 m
+    out with this LiDAR) the group is not split.
+    """
+    count = np.bincount(cid, minlength=k)
+    zmax = np.full(k, -np.inf)
+    np.maximum.at(zmax, cid, xyz[:, 2])
+    r = np.hypot(xyz[:, 0], xyz[:, 1])
+    rmin = np.full(k, np.inf)
+    np.minimum.at(rmin, cid, r)
+    cid = cid.copy()
+    for c in np.flatnonzero((count >= 10) & (zmax >= PED_MIN_TOP - 0.1) & (rmin <= near)):
+        idx = np.flatnonzero(cid == c)
+        p = xyz[idx]
+        if np.ptp(p[:, 0]) < 1.2 and np.ptp(p[:, 1]) < 1.2:
+            continue
+        up = p[:, 2] >= 1.0
+        if up.sum() < 6:
+            continue
+        q = np.floor((p[up, :2] - p[up, :2].min(axis=0)) / cell).astype(np.int64)
+        grid = np.zeros(tuple(q.max(axis=0) + 1), dtype=bool)
+        grid[q[:, 0], q[:, 1]] = True
+        labels, n = ndimage.label(grid, structure=np.ones((3, 3), dtype=bool))
+        part = labels[q[:, 0], q[:, 1]] - 1
+        sizes = np.bincount(part, minlength=n)
+        big = np.flatnonzero(sizes >= 3)
+        if len(big) < 2:
+            continue
+        centres = np.stack([p[up][part == j, :2].mean(axis=0) for j in big])
+        nearest = np.argmin(np.hypot(*(p[:, None, :2] - centres[None]).transpose(2, 0, 1)), axis=1)
+        cid[idx[nearest > 0]] = k + nearest[nearest > 0] - 1
+        k += len(big) - 1
+    return cid, k
+
+
 def classify(length: np.ndarray, width: np.ndarray, height: np.ndarray, top: np.ndarray | None = None) -> np.ndarray:
     """Class per box from its size (length >= width), m: 'vehicle', 'pedestrian', 'cyclist' or ''.
 
@@ -263,11 +338,14 @@ def classify(length: np.ndarray, width: np.ndarray, height: np.ndarray, top: np.
     """
     top = height if top is None else np.maximum(top, height)
     out = np.full(len(length), "", dtype=object)
-    ped = (length <= 1.2) & (width <= 1.0) & (top >= 0.9) & (height <= 2.2)
+    # An adult (>= PED_MIN_TOP tall) would have been hit by the next ring up: a small cluster that ring
+    # passed over is lower than a person, i.e. the visible corner or back of a car (far away, one ring).
+    ped = (length <= 1.2) & (width <= 1.0) & (top >= PED_MIN_TOP) & (height <= 2.2)
     # A thin face 1.2-2.2 m long is a vehicle's front or back far more often than a bicycle's side.
     # A rider's head is above a car's roof: a car's back with a bit of its side is not a cyclist.
     cyc = ~ped & (length <= 2.2) & (width >= 0.3) & (width <= 1.0) & (height >= 1.55) & (height <= 2.2)
-    veh = ~ped & ~cyc & (top >= 0.8) & (height <= 3.2) & ((length >= 1.2) | (width >= 1.0))
+    part = (top < PED_MIN_TOP) & (length >= VEHICLE_PART)
+    veh = ~ped & ~cyc & (top >= 0.8) & (height <= 3.2) & ((length >= 1.2) | (width >= 1.0) | part)
     out[ped], out[cyc], out[veh] = "pedestrian", "cyclist", "vehicle"
     return out
 
@@ -288,6 +366,7 @@ def detect(
         return []
     xyz, cid = cl.xyz[m], cl.cluster[m]
     cid, k = split_walkers(xyz, cid, int(cid.max()) + 1)
+    cid, k = split_crowds(xyz, cid, k)
     cx, cy, th, e1, e2 = lshape(xyz[:, 0], xyz[:, 1], cid, k, cfg)
     count = np.bincount(cid, minlength=k)
     zmax = np.full(k, -np.inf)
@@ -304,7 +383,9 @@ def detect(
     length, width = np.where(swap, e2, e1), np.where(swap, e1, e2)
     yaw = np.where(swap, th + 0.5 * math.pi, th)
     kind = classify(length, width, zmax, top)
-    keep = (kind != "") & (length <= cfg.max_extent)
+    # Road vehicles are at most ~2.6 m wide: a wider rectangle is a building's corner (its upper part
+    # above the rings that reach it far away) or several objects in one cluster.
+    keep = (kind != "") & (length <= cfg.max_extent) & ((kind != "vehicle") | (width <= cfg.max_vehicle_width))
     out = []
     for i in np.flatnonzero(keep):
         kd = str(kind[i])
@@ -312,6 +393,7 @@ def detect(
         yw0 = float(yaw[i])
         if kd == "vehicle" and floating[i]:
             continue  # a roof line seen apart from its car's back (or an overhang): not an object of its own
+        seen = (L, W)
         if kd == "vehicle":
             # Both visible edges short (a back and a bit of a side, or one face): the edge nearer the
             # prior width is the back or front, and the heading runs across it.
@@ -325,7 +407,9 @@ def detect(
             depth = 0.5 * PRIOR["pedestrian"][1] - 0.05
             x, y = mx[i] + depth * mx[i] / r, my[i] + depth * my[i] / r
             L, W = max(L, PRIOR["pedestrian"][0]), max(W, PRIOR["pedestrian"][1])
-        conf = 1.0 - math.exp(-float(count[i]) / N0[kd])
+        if math.hypot(x, y) > cfg.max_range:
+            continue  # grown beyond the range scored and tracked (its near face was just inside)
+        conf = confidence(kd, int(count[i]), seen[0], seen[1])
         yw = (yw0 + 0.5 * math.pi) % math.pi - 0.5 * math.pi
         out.append(
             DetectedObject(
@@ -335,16 +419,40 @@ def detect(
     return _suppress(out)
 
 
+def confidence(kind: str, points: int, length: float, width: float) -> float:
+    """Score of a detection from its returns and how much of its box was seen (`length` >= `width`:
+    the visible extent, m): 1 - exp(-n / n0) for the points; a vehicle box grown from a short visible
+    piece is placed by the prior more than by the data, so it is scaled by the seen share of the prior's
+    outline (between VISIBLE_FLOOR and 1). AP ranks by this score: well-seen boxes first."""
+    conf = 1.0 - math.exp(-points / N0[kind])
+    if kind == "vehicle":
+        L0, W0 = PRIOR["vehicle"]
+        seen = (min(length, L0) + min(width, W0)) / (L0 + W0)
+        conf *= VISIBLE_FLOOR + (1.0 - VISIBLE_FLOOR) * seen
+    return conf
+
+
+FRAGMENT_POINTS = 10
+"""A non-vehicle detection with at most this many points whose centre lies in a vehicle's box is a fragment of it."""
+
+VISIBLE_FLOOR = 0.5
+"""Confidence factor of a vehicle box seen as a point (see :func:`confidence`)."""
+
+
 def _suppress(dets: list[DetectedObject]) -> list[DetectedObject]:
     """Drop duplicate fragments (a roof line behind a car's back, a split side): NMS per class by points,
-    and small non-vehicle fragments (<= 5 points) whose centre lies in a vehicle's box."""
+    and small non-vehicle fragments (<= FRAGMENT_POINTS points) whose centre lies in a vehicle's box."""
     out: list[DetectedObject] = []
     for kind in ("vehicle", "pedestrian", "cyclist"):
         same = [d for d in dets if d.kind == kind]
         boxes = [(d.x, d.y, d.yaw, d.length, d.width) for d in same]
         out += [same[i] for i in suppress(boxes, [float(d.points) for d in same])]
     cars = [(d.x, d.y, d.yaw, d.length, d.width) for d in out if d.kind == "vehicle"]
-    return [d for d in out if d.kind == "vehicle" or d.points > 5 or not any(inside(d.x, d.y, b) for b in cars)]
+    return [
+        d
+        for d in out
+        if d.kind == "vehicle" or d.points > FRAGMENT_POINTS or not any(inside(d.x, d.y, b) for b in cars)
+    ]
 
 
 def _grow(

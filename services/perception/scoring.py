@@ -114,10 +114,11 @@ class DetectionScore:
         i = np.flatnonzero(mrec[1:] != mrec[:-1])
         return float(np.sum((mrec[i + 1] - mrec[i]) * mpre[i + 1]))
 
-    def precision_recall(self, kind: str) -> tuple[float, float]:
-        rows = self.dets.get(kind, [])
+    def precision_recall(self, kind: str, lo: float = 0.0, hi: float = math.inf) -> tuple[float, float]:
+        """Precision and recall at the IoU threshold of all detections, for range in [lo, hi)."""
+        rows = [r for r in self.dets.get(kind, []) if lo <= r[2] < hi]
         tp = sum(1 for r in rows if r[1])
-        npos = len(self.positives.get(kind, []))
+        npos = self.count(kind, lo, hi)
         return (tp / len(rows) if rows else float("nan"), tp / npos if npos else float("nan"))
 
     def centre_precision_recall(self, kind: str) -> tuple[float, float]:
