@@ -142,3 +142,26 @@ class RoutePath:
         best = float(dist.min())
         j = int(np.flatnonzero(dist <= best + 1e-9)[-1])
         return float(s0[j] + t[j] * seg[j]), float(dist[j])
+
+
+def box_overlaps_many(box: list[Point], x, y, yaw, length, width) -> np.ndarray:
+    """Separating-axis test of one rectangle (its corners) against many oriented boxes at once.
+
+    The same test as :func:`boxes_overlap` (touching counts), vectorised over the boxes: every pair is
+    checked on the rectangle's two edge normals and each box's two axes.
+    """
+    x, y, yaw, length, width = (np.atleast_1d(np.asarray(a, dtype=float)) for a in (x, y, yaw, length, width))
+    a = np.asarray(box, dtype=float)  # (4, 2)
+    c, s = np.cos(yaw), np.sin(yaw)
+    hl, hw = 0.5 * length, 0.5 * width
+    u = np.array([1.0, 1.0, -1.0, -1.0])
+    v = np.array([-1.0, 1.0, 1.0, -1.0])
+    bx = x[:, None] + c[:, None] * (hl[:, None] * u) - s[:, None] * (hw[:, None] * v)  # (n, 4)
+    by = y[:, None] + s[:, None] * (hl[:, None] * u) + c[:, None] * (hw[:, None] * v)
+    e0, e1 = a[1] - a[0], a[2] - a[1]
+    axes_x = np.column_stack((np.full(len(x), -e0[1]), np.full(len(x), -e1[1]), c, -s))  # (n, 4 axes)
+    axes_y = np.column_stack((np.full(len(x), e0[0]), np.full(len(x), e1[0]), s, c))
+    pa = a[None, None, :, 0] * axes_x[:, :, None] + a[None, None, :, 1] * axes_y[:, :, None]  # (n, axes, 4)
+    pb = bx[:, None, :] * axes_x[:, :, None] + by[:, None, :] * axes_y[:, :, None]
+    separated = (pa.max(axis=2) < pb.min(axis=2)) | (pb.max(axis=2) < pa.min(axis=2))
+    return ~separated.any(axis=1)

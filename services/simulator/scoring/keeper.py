@@ -23,6 +23,7 @@ import time
 
 from paas.maps import RoadMap
 from schemas.session import GroundTruth, Infraction, Metrics, Route, RouteEnd
+from services.simulator.world.buildings import StaticBoxes, statics_for
 
 from .geometry import RoutePath
 from .mapview import MapView
@@ -47,6 +48,8 @@ class ScoreKeeper:
     """Leaderboard 1.0 scorer of one route (pure: no middleware).
 
     ``timeout_s`` overrides the Leaderboard timeout ``int(0.8 s/m x route length + 5 s)``.
+    ``statics`` are the roadside buildings and poles the ego may hit (layout collisions); by default
+    the map's own (:func:`~services.simulator.world.buildings.statics_for`), ``False`` for none.
     ``end`` is "running" until the route ends, then "completed", "deviated", "blocked",
     "timeout" or, after :meth:`close`, the reason given there.
     """
@@ -60,6 +63,7 @@ class ScoreKeeper:
         seed: int,
         session: str,
         timeout_s: float | None = None,
+        statics: StaticBoxes | bool | None = None,
     ) -> None:
         self.route = route
         self.path = RoutePath(route.x, route.y)
@@ -70,7 +74,9 @@ class ScoreKeeper:
         self.late_ticks = 0
         self._completion = RouteCompletionRule(self.path)
         self._outside = OutsideRouteLanesRule(self.view)
-        self._collisions = CollisionRule()
+        if statics is None or statics is True:
+            statics = statics_for(road_map)
+        self._collisions = CollisionRule(statics=statics or None)
         self._red_lights = RedLightRule(self.view)
         self._stops = StopSignRule(self.view)
         self._in_route = InRouteRule(self.path)

@@ -20,13 +20,18 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+from scipy.spatial import cKDTree
+
 from schemas.session import Actor, EgoTruth, Infraction, TrafficLight
+from services.simulator.world.buildings import POLE, StaticBoxes
 
 from .geometry import (
     Point,
     RoutePath,
     angle_deg_mod360,
     box_corners,
+    box_overlaps_many,
     boxes_overlap,
     point_in_box_axis_aligned,
     segments_intersect,
@@ -141,11 +146,25 @@ class CollisionRule:
     counted collision happened (MIN_AREA_OF_COLLISION; those places are forgotten once
     the ego is more than 5 m away).  As in CARLA, the area rule also swallows a second
     actor hit on the same tick; simultaneous contacts are taken in ``actors`` order.
+
+    ``statics`` are the map's roadside buildings and poles (:mod:`services.simulator.world.buildings`,
+    what the LiDAR and camera see): CARLA's collision sensor reports hitting them as an other actor
+    of type ``static.*``, which CollisionTest counts as a layout collision (penalty 0.65), with
+    the same de-duplication.  Per tick a KD-tree of their centres gives the few within reach of the
+    ego, and one vectorised separating-axis test decides them; they come after the actors.
     """
 
     registered: list[Point] = field(default_factory=list)
     last_id: str | None = None
     collision_time: float = 0.0
+    statics: StaticBoxes | None = None
+    _tree: cKDTree | None = field(default=None, repr=False)
+    _reach: float = field(default=0.0, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.statics is not None and self.statics.n:
+            self._tree = cKDTree(np.column_stack((self.statics.x, self.statics.y)))
+            self._reach = float(0.5 * np.hypot(self.statics.length, self.statics.width).max())
 
     def update(self, f: Frame) -> list[Infraction]:
         ego = f.ego
@@ -157,9 +176,21 @@ class CollisionRule:
                 continue
             ego_box = ego_box or box_corners(ego.x, ego.y, ego.yaw, ego.length, ego.width)
             if boxes_overlap(ego_box, box_corners(actor.x, actor.y, actor.yaw, actor.length, actor.width)):
-                event = self._count(f, actor)
+                event = self._count(f, collision_kind(actor.kind), actor.id, actor.kind)
                 if event is not None:
                     found.append(event)
+        if self._tree is not None and self.statics is not None:
+            near = self._tree.query_ball_point((ego.x, ego.y), ego_r + self._reach)
+            if near:
+                st = self.statics
+                k = np.sort(np.asarray(near, dtype=np.int64))
+                ego_box = ego_box or box_corners(ego.x, ego.y, ego.yaw, ego.length, ego.width)
+                hit = k[box_overlaps_many(ego_box, st.x[k], st.y[k], st.yaw[k], st.length[k], st.width[k])]
+                for i in hit:
+                    kind = "pole" if st.kind[i] == POLE else "building"
+                    event = self._count(f, "collision_layout", f"{kind}-{int(i)}", f"static.{kind}")
+                    if event is not None:
+                        found.append(event)
         # CollisionTest.update(): forget far contact places and, after MAX_ID_TIME, the last id.
         self.registered = [
             p for p in self.registered if math.hypot(ego.x - p[0], ego.y - p[1]) <= MAX_AREA_OF_COLLISION
@@ -168,21 +199,20 @@ class CollisionRule:
             self.last_id = None
         return found
 
-    def _count(self, f: Frame, actor: Actor) -> Infraction | None:
+    def _count(self, f: Frame, kind: str, actor_id: str, type_id: str) -> Infraction | None:
         ego = f.ego
-        if self.last_id == actor.id:
+        if self.last_id == actor_id:
             return None
         if any(math.hypot(ego.x - p[0], ego.y - p[1]) <= MIN_AREA_OF_COLLISION for p in self.registered):
             return None
-        kind = collision_kind(actor.kind)
         self.collision_time = f.t
         self.registered.append((ego.x, ego.y))
-        self.last_id = actor.id
+        self.last_id = actor_id
         detail = (
-            f"Agent collided against object with type={actor.kind} and id={actor.id} "
+            f"Agent collided against object with type={type_id} and id={actor_id} "
             f"at (x={ego.x:.3f}, y={ego.y:.3f}) at t={f.t:.2f}"
         )
-        return _infraction(kind, f, ego.x, ego.y, detail, actor.id)
+        return _infraction(kind, f, ego.x, ego.y, detail, actor_id)
 
 
 @dataclass

@@ -3,8 +3,9 @@
 :func:`bench_step` builds a synthetic scenario in a town (the ego on a lane, traffic spread over the
 whole map), warms up, then times :meth:`World.step` (the ego braking, as with no agent answer) and,
 separately, :meth:`World.ground_truth` with its msgpack encoding.  The target is a step of at most
-``BUDGET_MS`` with 50 vehicles and 50 pedestrians.  ``python -m services.simulator.world.bench``
-prints the result as JSON.
+``BUDGET_MS`` with 50 vehicles and 50 pedestrians (wall time; the process CPU time per step is
+reported too, the better measure on a shared machine).  NPC lane changes are on (the default).
+``python -m services.simulator.world.bench`` prints the result as JSON.
 """
 
 from __future__ import annotations
@@ -62,10 +63,12 @@ def bench_step(
     for _ in range(warmup):
         world.step(DT)
     step_ms = []
+    cpu0 = time.process_time()
     for _ in range(steps):
         t = time.perf_counter()
         world.step(DT)
         step_ms.append((time.perf_counter() - t) * 1e3)
+    cpu_ms = (time.process_time() - cpu0) * 1e3 / max(steps, 1)
     encoder = msgspec.msgpack.Encoder()
     gt_ms = []
     for _ in range(min(steps, 50)):
@@ -83,6 +86,9 @@ def bench_step(
         "step_ms_p50": round(statistics.median(step_ms), 4),
         "step_ms_p95": round(float(np.percentile(step_ms, 95)), 4),
         "step_ms_max": round(max(step_ms), 4),
+        # CPU time of this process per step: less disturbed than wall time when other jobs share the cores.
+        "step_cpu_ms_mean": round(cpu_ms, 4),
+        "lane_changes": world.traffic.lane_changes,
         "ground_truth_ms_mean": round(statistics.fmean(gt_ms), 4),
         "realtime_factor": round(DT * 1e3 / mean, 1) if mean > 0 else math.inf,
         "budget_ms": BUDGET_MS,

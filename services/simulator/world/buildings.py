@@ -10,9 +10,11 @@ junctions, it proposes
 
 and keeps a candidate only when its whole footprint (a 5 x 5 grid of test points on it, edges
 included) stays clear of every lane of the map (any type: driving, shoulder, sidewalk, junction
-connectors) by a margin: a KD-tree over all lane centre samples gives each test point's nearest
-sample, which must be further than that sample's half width plus the margin. Candidates on the inner
-side of a border fall on the lane itself and are dropped, so the rule is side-agnostic.
+connectors) by a margin: a KD-tree over a grid covering every lane's surface (each centre sample
+spread across the lane from border to border at <= 0.5 m steps) gives each test point's distance
+to the nearest lane surface point, which must exceed the margin (and the grid's own resolution, so
+that a point inside any lane, however narrow its neighbours, is never taken as clear). Candidates on
+the inner side of a border fall on the lane itself and are dropped, so the rule is side-agnostic.
 
 The boxes stand on the ground (z from 0 to `height`); the LiDAR ray-casts them with the actors.
 Cached per RoadMap object (read-only arrays).
@@ -84,16 +86,36 @@ def _border_samples(roadmap: RoadMap, pitch_lo: float, pitch_hi: float, rng: np.
     return tuple(np.concatenate(a) for a in (xs, ys, hs, nxs, nys))
 
 
-def _clear(tree: cKDTree, half_width: np.ndarray, x, y, yaw, length, width, margin: float) -> np.ndarray:
-    """Per box: True when a 5 x 5 grid of points on its footprint is clear of every lane by `margin`."""
+GRID = 0.5  # m: lateral step of the lane-surface grid (the centre samples are <= 0.75 m apart)
+
+
+def _lane_surface(lanes) -> np.ndarray:
+    """Points covering every lane's surface: each centre sample repeated across the lane, borders included."""
+    pts = []
+    for lane in lanes:
+        if len(lane.x) == 0:
+            continue
+        k = max(int(np.ceil(float(np.max(lane.width)) / GRID)), 1) + 1
+        f = np.linspace(0.0, 1.0, k)[None, :, None]
+        left, right = lane.left_boundary[:, None, :2], lane.right_boundary[:, None, :2]
+        pts.append((left + f * (right - left)).reshape(-1, 2))
+    return np.concatenate(pts) if pts else np.zeros((0, 2))
+
+
+def _clear(tree: cKDTree, x, y, yaw, length, width, margin: float) -> np.ndarray:
+    """Per box: True when a 5 x 5 grid of points on its footprint is clear of every lane by `margin`.
+
+    A point inside a lane lies within sqrt(0.375^2 + 0.25^2) < 0.46 m of a surface grid point, so
+    the distance required is at least that.
+    """
     u = np.linspace(-0.5, 0.5, 5)
     gu, gv = np.meshgrid(u, u, indexing="ij")
     gu, gv = gu.ravel(), gv.ravel()
     c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
     px = x[:, None] + c * (gu * length[:, None]) - s * (gv * width[:, None])
     py = y[:, None] + s * (gu * length[:, None]) + c * (gv * width[:, None])
-    d, i = tree.query(np.column_stack((px.ravel(), py.ravel())))
-    ok = d > half_width[i] + margin
+    d, _ = tree.query(np.column_stack((px.ravel(), py.ravel())))
+    ok = d > max(margin, 0.46)
     return ok.reshape(len(x), -1).all(axis=1)
 
 
@@ -106,10 +128,7 @@ def generate(roadmap: RoadMap, seed: int | None = None) -> StaticBoxes:
     if not lanes:
         z = np.zeros(0)
         return StaticBoxes(z, z, z, z, z, z, np.zeros(0, dtype=np.int8))
-    cx = np.concatenate([l.x for l in lanes])
-    cy = np.concatenate([l.y for l in lanes])
-    hw = 0.5 * np.concatenate([l.width for l in lanes])
-    tree = cKDTree(np.column_stack((cx, cy)))
+    tree = cKDTree(_lane_surface(lanes), balanced_tree=False, compact_nodes=False)  # 3x faster to build here
 
     bx, by, bh, bnx, bny = _border_samples(roadmap, 12.0, 25.0, rng)
     m = len(bx)
@@ -119,13 +138,13 @@ def generate(roadmap: RoadMap, seed: int | None = None) -> StaticBoxes:
     setback = rng.uniform(1.5, 4.0, m)
     gx = bx + bnx * (setback + 0.5 * depth)
     gy = by + bny * (setback + 0.5 * depth)
-    keep_b = _clear(tree, hw, gx, gy, bh, frontage, depth, BUILDING_MARGIN) if m else np.zeros(0, bool)
+    keep_b = _clear(tree, gx, gy, bh, frontage, depth, BUILDING_MARGIN) if m else np.zeros(0, bool)
 
     px_, py_, ph, pnx, pny = _border_samples(roadmap, 20.0, 30.0, rng)
     k = len(px_)
     qx, qy = px_ + pnx * 0.6, py_ + pny * 0.6
     side = np.full(k, 0.25)
-    keep_p = _clear(tree, hw, qx, qy, ph, side, side, POLE_MARGIN) if k else np.zeros(0, bool)
+    keep_p = _clear(tree, qx, qy, ph, side, side, POLE_MARGIN) if k else np.zeros(0, bool)
 
     def cat(a, b):
         return np.concatenate((a[keep_b], b[keep_p]))

@@ -6,8 +6,9 @@ into map poses with one ``searchsorted`` (:meth:`LaneNetwork.lookup`).  It also 
 models need per lane: successors in the driving direction, desired and turn speeds, which junction
 connectors conflict (geometrically: their centrelines come closer than ``conflict_distance``) and
 where a vehicle on one connector has cleared another, which traffic light or sign governs a
-connector, sidewalk continuity (ends within 1 m) and crosswalk crossings (the long axis of each
-crosswalk polygon, snapped to the sidewalks at both ends).
+connector, sidewalk continuity (ends within 1 m), crosswalk crossings (the long axis of each
+crosswalk polygon, snapped to the sidewalks at both ends) and, for NPC lane changes, each lane's
+same-direction neighbours outside junctions and its distance from the last junction.
 
 Networks are cached per RoadMap and maps per file (:func:`load_town`), both read-only.
 """
@@ -90,6 +91,7 @@ class LaneNetwork:
         self._connectors(conflict_distance)
         self._signals(roadmap)
         self._sidewalks(roadmap)
+        self._lane_change_tables()
 
     # --- construction -------------------------------------------------------------------------
 
@@ -171,6 +173,34 @@ class LaneNetwork:
         self.conflict = conflict | conflict.T
         # clear[a, b]: distance along connector b past which b's vehicle (its rear) has left a's path.
         self.clear = clear
+
+    def _lane_change_tables(self, horizon: float = 200.0) -> None:
+        """What NPC lane changes need per lane: same-direction neighbours outside junctions (``adj[:, 0]`` left,
+        ``adj[:, 1]`` right, -1 none), the first successor and predecessor, and ``from_junction``: the distance
+        from the lane's start back to the nearest junction connector (inf beyond ``horizon`` m)."""
+        n = self.n
+        adj = np.full((n, 2), -1, dtype=np.int64)
+        for i in range(n):
+            if self.kind[i] != DRIVE or self.in_junction[i] or self.lanes[i].type != "driving":
+                continue
+            for c, side in enumerate((1, -1)):
+                j = self.adjacent(i, side)
+                if j is not None and not self.in_junction[j] and self.lanes[j].type == "driving":
+                    adj[i, c] = j
+        self.adj = adj
+        self.succ0 = np.array([s[0] if s else -1 for s in self.successors] + [-1], dtype=np.int64)
+        self.pred0 = np.array([p[0] if p else -1 for p in self.predecessors] + [-1], dtype=np.int64)
+        fj = np.where(np.array([any(self.in_junction[p] for p in ps) for ps in self.predecessors]), 0.0, np.inf)
+        for _ in range(8):  # relax along predecessor chains (short lane sections after a junction)
+            nxt = fj.copy()
+            for i in np.nonzero(~np.isfinite(fj) | (fj > 0))[0]:
+                for p in self.predecessors[i]:
+                    if not self.in_junction[p]:
+                        nxt[i] = min(nxt[i], fj[p] + self.length[p])
+            if np.array_equal(nxt, fj):
+                break
+            fj = nxt
+        self.from_junction = np.where(fj <= horizon, fj, np.inf)
 
     def _signals(self, roadmap: RoadMap) -> None:
         sign = np.zeros(self.n, dtype=np.int8)

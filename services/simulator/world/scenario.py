@@ -17,7 +17,8 @@ Layout (units SI, yaw in radians counter-clockwise from +x; ``yaw_deg`` is accep
     speed_cap: 11.0                  # the ego's desired-speed cap, m/s
     timeout: 60.0                    # s
     traffic: {vehicles: 10, pedestrians: 20, radius: 120, around: {x:, y:},
-              crossing_probability: 0.3, speed_cap: 12.0}
+              crossing_probability: 0.3, speed_cap: 12.0,
+              lane_changes: true}        # random NPCs change lanes (MOBIL) on multi-lane roads
     lights:                          # overrides, each picking one light (signal id or nearest to `at`)
       - {at: {x:, y:}, start: red, elapsed: 0, green: 10, yellow: 3, all_red: 0, hold: false}
     navigation:                      # the ego's GNSS / IMU / speedometer noise (defaults: sensors/navigation.py)
@@ -141,6 +142,7 @@ class TrafficSpec:
     around: Point | None = None
     crossing_probability: float = 0.3
     speed_cap: float | None = None
+    lane_changes: bool = True  # random NPCs change lanes (MOBIL) where a road has same-direction lanes
 
 
 @dataclass(frozen=True)
@@ -453,6 +455,7 @@ def _traffic(r: _Reader | None) -> TrafficSpec:
         around=_point(around_r) if around_r else None,
         crossing_probability=r.value("crossing_probability", "float", 0.3, check=_probability),
         speed_cap=r.value("speed_cap", "float", None, check=_positive),
+        lane_changes=r.value("lane_changes", "bool", True),
     )
     r.finish()
     return spec

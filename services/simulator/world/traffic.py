@@ -44,6 +44,20 @@ Junction rule (the documented contract, kept simple so that it is robust):
 4. The corridor check is the safety net behind it: a vehicle brakes for any body in its path; when
    two vehicles see each other, the one that sees the other nearer (it is ahead) goes on.
 
+Lane changes (random drivers, ``lane_changes=True``; :mod:`~services.simulator.world.lane_change`):
+every 0.5 s each driver on a lane with a same-direction neighbour weighs MOBIL (Kesting, Treiber,
+Helbing 2007) for both sides with its own politeness and threshold: its IDM acceleration behind the
+new leader against the current one, plus the politeness-weighted gain of the old and new followers,
+and the safety criterion on the new follower's braking (stricter for the ego); route-required
+changes leave a lane that dead-ends.  Not within 20 m (plus the manoeuvre's length and braking
+distance) of a junction, not below 3 m/s, one change per driver every few seconds, no two changes
+near each other on a shared lane in one step, and a geometric check of the target slot against
+every body (roads that overlap without a lane link).  The change itself switches the lane index
+at once and decays the lateral offset with a smoothstep over the driver's 3-5 s, the heading
+following the lateral rate, so the ground-truth pose is the true one throughout; while the body
+still covers the old lane a *ghost* of it stays there, so followers in the old lane keep their
+distance and the changer keeps its distance to the old leader.
+
 Scripted behaviours: ``parked`` (static, optional door zone that widens its box towards the traffic
 side), ``red_light_runner`` (ignores lights, signs, yielding and the ego), ``hard_brake`` (at its
 trigger brakes at ``decel`` to a stop, holds, then drives on), ``cut_in`` (at its trigger changes
@@ -59,6 +73,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
+from services.simulator.world.lane_change import LaneChangeParams, idm, mobil, neighbours
 from services.simulator.world.lights import GREEN, OFF, RED, YELLOW, LightController
 from services.simulator.world.network import LEFT, NO_SIGN, RIGHT, STOP_SIGN, LaneNetwork
 
@@ -149,12 +164,15 @@ class Traffic:
         ranges: DriverRanges | None = None,
         speed_cap: float | None = None,
         spawn_pool: np.ndarray | None = None,
+        lane_changes: bool = False,
+        lane_change: LaneChangeParams | None = None,
     ) -> None:
         self.net = net
         self.spawn_pool = np.nonzero(net.spawnable[net.lane_of_sample])[0] if spawn_pool is None else spawn_pool
         self.rng = rng
         self.speed_cap = speed_cap if speed_cap is not None else INF
         ranges = ranges or DriverRanges()
+        self.ranges = ranges
         n = len(specs)
         self.n = n
         self.ids = [sp.id for sp in specs]
@@ -198,6 +216,21 @@ class Traffic:
         self.lc_t0 = np.full(n, -INF)
         self.lc_d0 = np.zeros(n)
         self.door_open = np.zeros(n, dtype=bool)
+        # MOBIL lane changes (random drivers only; their parameters come from a child generator, so
+        # enabling them leaves every other draw of the run as it was).
+        lcp = lane_change or LaneChangeParams()
+        self.lcp = lcp
+        random_driver = np.array([sp.random_driver for sp in specs], dtype=bool)
+        self.lc_enabled = bool(lane_changes) & random_driver & (self.behaviour == NORMAL) & np.isnan(self.fixed_speed)
+        sub = np.random.default_rng(rng.bit_generator.seed_seq.spawn(1)[0])
+        self.politeness = sub.uniform(*lcp.politeness, n)
+        self.lc_threshold = sub.uniform(*lcp.threshold, n)
+        self.duration = np.where(random_driver, sub.uniform(*lcp.duration, n), self.duration)
+        self.lc_ready = sub.uniform(0.0, lcp.cooldown, n)
+        self.lc_from = np.full(n, -1, dtype=np.int64)
+        self.lc_s_off = np.zeros(n)
+        self.lc_shift = np.zeros(n)
+        self.lane_changes = 0
         # Junction state.
         self.committed_lane = np.full(n, -1, dtype=np.int64)
         self.clear_lane = np.full(n, -1, dtype=np.int64)
@@ -319,12 +352,20 @@ class Traffic:
         movable = ~self.parked & ~self.waiting
 
         # 1. Lane leader: nearest NPC or ego ahead on the route's lanes with overlapping lateral offset.
-        o_lane = np.append(lane, ego.lane)
-        o_s = np.append(s, ego.s)
-        o_v = np.append(v, ego.v)
-        o_len = np.append(L, ego.length)
-        o_w = np.append(W, ego.width)
-        o_d = np.append(self.d, ego.d)
+        # Bodies: the NPCs, the ego, then the ghosts of lane changers in the lane they are leaving.
+        ghost = np.nonzero(self.lc_from >= 0)[0]
+        g_lane = self.lc_from[ghost]
+        g_s = np.clip(s[ghost] + self.lc_s_off[ghost], 0.0, net.length[np.maximum(g_lane, 0)])
+        g_d = self.d[ghost] - self.lc_shift[ghost]
+        o_lane = np.concatenate((lane, [ego.lane], g_lane))
+        o_s = np.concatenate((s, [ego.s], g_s))
+        o_v = np.concatenate((v, [ego.v], v[ghost]))
+        o_len = np.concatenate((L, [ego.length], L[ghost]))
+        o_w = np.concatenate((W, [ego.width], W[ghost]))
+        o_d = np.concatenate((self.d, [ego.d], g_d))
+        owner = np.concatenate((ar, [-1], ghost))
+        # A lane changer looks for leaders in its new lane as if it were already in it.
+        my_d = np.where(self.lc_from >= 0, self.d - self.lc_d0 * self._lc_left, self.d)
         # Bodies sorted by (lane, s); each route slot looks up the first two bodies past its start.
         key = o_lane * 1e5 + o_s
         order = np.argsort(key, kind="stable")
@@ -339,8 +380,8 @@ class Traffic:
         for c in (0, 1):
             idx = pos + c
             j = order[np.minimum(idx, m - 1)]
-            ok = (idx < m) & (o_lane[j] == R) & (R >= 0) & (j != ar[:, None])
-            ok &= np.abs(o_d[j] - self.d[:, None]) < 0.5 * (W[:, None] + o_w[j]) + 0.3
+            ok = (idx < m) & (o_lane[j] == R) & (R >= 0) & (owner[j] != ar[:, None])
+            ok &= np.abs(o_d[j] - my_d[:, None]) < 0.5 * (W[:, None] + o_w[j]) + 0.3
             dist = np.where(ok, RO + (o_s[j] - s[:, None]), INF)
             better = dist < best
             best = np.where(better, dist, best)
@@ -348,6 +389,19 @@ class Traffic:
         kk = np.argmin(best, axis=1)
         lead_dist = best[ar, kk]
         lead = best_j[ar, kk]
+        if len(ghost):
+            # ... and still keeps its distance to the leader in the lane it is leaving.
+            gq = g_lane * 1e5 + g_s
+            gpos = np.searchsorted(skey, gq, side="right")
+            for c in (0, 1):
+                idx = gpos + c
+                j = order[np.minimum(idx, m - 1)]
+                ok = (idx < m) & (o_lane[j] == g_lane) & (owner[j] != ghost)
+                ok &= np.abs(o_d[j] - g_d) < 0.5 * (W[ghost] + o_w[j]) + 0.3
+                dist = np.where(ok, o_s[j] - g_s, INF)
+                better = dist < lead_dist[ghost]
+                lead_dist[ghost] = np.where(better, dist, lead_dist[ghost])
+                lead[ghost] = np.where(better, j, lead[ghost])
         lead_gap = lead_dist - 0.5 * (L + o_len[lead])
         lead_v = np.where(np.isfinite(lead_dist), o_v[lead], 0.0)
 
@@ -500,6 +554,7 @@ class Traffic:
             "v0": v0,
         }
         acc = np.maximum(acc, -_EMERGENCY)
+        changes = self._decide_lane_changes(t, dt, v0, lead_gap, lead_v, front, order, skey, o_lane, o_s, o_v, owner)
         # Scripted overrides.
         brk = self.braking
         if brk.any():
@@ -522,7 +577,176 @@ class Traffic:
         over = np.nonzero(self.s > net.length[self.lane])[0]
         for i in over:
             self._advance(int(i))
+        if changes:
+            self._start_lane_changes(changes, t + dt)
         self._pose(t + dt)
+
+    # --- lane changes (MOBIL, see services/simulator/world/lane_change.py) ---------------------
+
+    def _decide_lane_changes(self, t, dt, v0, lead_gap, lead_v, front, order, skey, o_lane, o_s, o_v, owner):
+        """This step's MOBIL lane-change decisions: a list of (vehicle, current lane, target lane)."""
+        if not self.lc_enabled.any():
+            return []
+        net, p, n = self.net, self.lcp, self.n
+        lane, s, v, L = self.lane, self.s, self.v, self.length
+        tick = round(t / dt)
+        every = max(round(p.period / dt), 1)
+        # Each driver decides every `period` s, staggered: this step, rows i with (tick + i) % every == 0.
+        k = np.arange((-tick) % every, n, every)
+        k = k[self.lc_enabled[k] & (t >= self.lc_ready[k])]
+        if len(k) == 0:
+            return []
+        vk, lk, sk = v[k], lane[k], s[k]
+        e = (
+            ~self.waiting[k]
+            & ~np.isfinite(self.lc_t0[k])
+            & (vk >= p.min_speed)
+            & (net.adj[lk] >= 0).any(axis=1)
+            & (net.from_junction[lk] + sk - 0.5 * L[k] >= p.junction_clearance)
+            & (front[k] >= p.junction_clearance + vk * self.duration[k] + vk * vk / (2.0 * self.bcomf[k]))
+        )
+        ei = k[e]
+        if len(ei) == 0:
+            return []
+        # Per body: IDM parameters and desired speed (NPC rows, then the ego with mid parameters, then ghosts).
+        ego = self.ego
+        r = self.ranges
+        mid = tuple(0.5 * (lo + hi) for lo, hi in (r.accel, r.comfortable_decel, r.min_gap, r.time_gap))
+        ego_v = ego.v if ego is not None else 0.0
+        own = np.maximum(owner, 0)
+        is_ego = owner < 0
+        b_par = tuple(
+            np.where(is_ego, m, arr[own]) for m, arr in zip(mid, (self.amax, self.bcomf, self.s0, self.T), strict=True)
+        )
+        b_v0 = np.where(is_ego, max(ego_v, 1.0) * 1.2, v0[own])
+        o_len = np.where(is_ego, ego.length if ego is not None else 4.5, L[own])
+        # Old follower: the body right behind each candidate on its own lane.
+        _, _, ofj, ofd = neighbours(order, skey, o_lane, o_s, lane[ei], s[ei], net.succ0, net.pred0, net.length)
+        pairs_i, pairs_t, pairs_s, margins = [], [], [], []
+        for c in (0, 1):
+            tgt = net.adj[lane[ei], c]
+            ok = tgt >= 0
+            ci, tg = ei[ok], tgt[ok]
+            if len(ci) == 0:
+                continue
+            st = s[ci] * net.length[tg] / net.length[lane[ci]]
+            nl, nld, nf, nfd = neighbours(order, skey, o_lane, o_s, tg, st, net.succ0, net.pred0, net.length)
+            half_c = 0.5 * L[ci]
+            gap_l = nld - half_c - 0.5 * o_len[np.maximum(nl, 0)]
+            gap_f = nfd - half_c - 0.5 * o_len[np.maximum(nf, 0)]
+            fl = np.maximum(nf, 0)
+            ll = np.maximum(nl, 0)
+            of = ofj[ok]
+            ofl = np.maximum(of, 0)
+            gap_o = ofd[ok] - half_c - 0.5 * o_len[ofl]
+            f_ego = (nf >= 0) & is_ego[fl]
+            # Route-required: leave a lane that dead-ends for one that does not; never the reverse.
+            here, there = net.looping[lane[ci]], net.looping[tg]
+            bias = np.where(~here & there, -p.route_bias, np.where(here & ~there, p.route_bias, 0.0))
+            margin, safe = mobil(
+                v_c=v[ci],
+                v0_c=v0[ci],
+                par_c=(self.amax[ci], self.bcomf[ci], self.s0[ci], self.T[ci]),
+                a_c=idm(
+                    v[ci], v0[ci], lead_gap[ci], lead_v[ci], self.amax[ci], self.bcomf[ci], self.s0[ci], self.T[ci]
+                ),
+                gap_new_lead=gap_l,
+                v_new_lead=np.where(nl >= 0, o_v[ll], 0.0),
+                gap_new_follow=gap_f,
+                v_new_follow=np.where(nf >= 0, o_v[fl], 0.0),
+                v0_new_follow=b_v0[fl],
+                par_new_follow=tuple(a[fl] for a in b_par),
+                gap_follow_lead=np.where(nl >= 0, gap_f + L[ci] + gap_l, INF),
+                gap_old_follow=gap_o,
+                v_old_follow=np.where(of >= 0, o_v[ofl], 0.0),
+                v0_old_follow=b_v0[ofl],
+                par_old_follow=tuple(a[ofl] for a in b_par),
+                gap_old_lead=lead_gap[ci],
+                v_old_lead=lead_v[ci],
+                length_c=L[ci],
+                politeness=self.politeness[ci],
+                threshold=self.lc_threshold[ci],
+                bias=bias,
+                safe_decel=np.where(f_ego, p.ego_safe_decel, p.safe_decel),
+            )
+            # The ego as the new follower also keeps a time gap; a changer never lands right behind it.
+            safe &= ~f_ego | (gap_f >= 2.0 + p.ego_time_gap * ego_v)
+            safe &= ~((nl >= 0) & is_ego[ll] & (gap_l < 2.0 + self.T[ci] * v[ci]))
+            go = safe & (margin > 0.0)
+            pairs_i.append(ci[go])
+            pairs_t.append(tg[go])
+            pairs_s.append(st[go])
+            margins.append(margin[go])
+        if not pairs_i:
+            return []
+        ci = np.concatenate(pairs_i)
+        if len(ci) == 0:
+            return []
+        tg, st, mg = np.concatenate(pairs_t), np.concatenate(pairs_s), np.concatenate(margins)
+        # Geometric check of the target slot against every body, whatever lane it is on (roads that
+        # merge or overlap without a lane link, the ego between lanes): the slot from the changer's
+        # front clearance ahead to the braking room of anyone behind must be empty.
+        tx, ty, th, _ = net.lookup(tg, st)
+        bx = np.append(self.x, ego.x if ego is not None else INF)
+        by = np.append(self.y, ego.y if ego is not None else INF)
+        byaw = np.append(self.yaw, ego.yaw if ego is not None else 0.0)
+        bv = np.append(v, ego_v)
+        bw = np.append(self.width, ego.width if ego is not None else 1.8)
+        bl = np.append(L, ego.length if ego is not None else 4.5)
+        ch, sh = np.cos(th)[:, None], np.sin(th)[:, None]
+        dx, dy = bx[None, :] - tx[:, None], by[None, :] - ty[:, None]
+        lon = dx * ch + dy * sh
+        lat = np.abs(-dx * sh + dy * ch)
+        same_way = np.cos(byaw[None, :] - th[:, None]) > 0.5
+        closing = np.maximum(bv[None, :] - v[ci][:, None], 0.0)
+        behind = 0.5 * (L[ci][:, None] + bl[None, :]) + 2.0 + bv[None, :] + closing**2 / (2.0 * p.safe_decel)
+        ahead = 0.5 * (L[ci][:, None] + bl[None, :]) + 2.0 + 0.5 * v[ci][:, None]
+        block = (lat < 0.5 * (bw[None, :] + self.width[ci][:, None]) + 0.4) & (lon > -behind) & (lon < ahead)
+        block &= same_way | (np.abs(lon) < 0.5 * (L[ci][:, None] + bl[None, :]) + 1.0)
+        block[np.arange(len(ci)), ci] = False
+        free = ~block.any(axis=1)
+        ci, tg, st, mg = ci[free], tg[free], st[free], mg[free]
+        # One side per driver (the better one); no two changes this step near each other on a shared lane.
+        taken: list[tuple[int, int, float]] = []
+        out = []
+        done: set[int] = set()
+        for k in np.lexsort((ci, -mg)):
+            i, j, sj = int(ci[k]), int(tg[k]), float(st[k])
+            if i in done:
+                continue
+            li = int(lane[i])
+            if any((a in (li, j) or b in (li, j)) and abs(sa - sj) < 30.0 for a, b, sa in taken):
+                continue
+            done.add(i)
+            taken.append((li, j, sj))
+            out.append((i, li, j))
+        return sorted(out)
+
+    def _start_lane_changes(self, changes, t: float) -> None:
+        """Move each decided vehicle into its target lane at time t, keeping its pose (the offset then decays)."""
+        net = self.net
+        for i, from_lane, target in changes:
+            if self.lane[i] != from_lane:  # it moved on to the next lane this step
+                continue
+            x, y, h, _ = net.pose(from_lane, float(self.s[i]))
+            d = float(self.d[i])
+            px, py = x - math.sin(h) * d, y + math.cos(h) * d
+            s_new, lat = net.project(target, px, py)
+            self.lc_from[i] = from_lane
+            self.lc_s_off[i] = float(self.s[i]) - s_new
+            self.lane[i] = target
+            self.s[i] = s_new
+            self.lc_t0[i] = t
+            self.lc_d0[i] = lat - d
+            self.lc_shift[i] = lat - d
+            self.lc_ready[i] = t + self.duration[i] + self.lcp.cooldown
+            self.committed_lane[i] = -1
+            self.clear_lane[i] = -1
+            self.stop_done_lane[i] = -1
+            self.stop_timer[i] = 0.0
+            self.queue[i] = []
+            self._fill_route(i)
+            self.lane_changes += 1
 
     def _advance(self, i: int) -> None:
         net = self.net
@@ -537,6 +761,7 @@ class Traffic:
             self.s[i] -= net.length[self.lane[i]]
             self._shift(i)
             self.stop_timer[i] = 0.0
+            self.lc_from[i] = -1
 
     def _respawn(self, i: int) -> None:
         """Recycle a vehicle that reached a dead end: a new id at a free spot away from the ego."""
@@ -572,6 +797,7 @@ class Traffic:
         self.v[i] = 0.5 * min(self.net.speed_limit[spot[0]] * self.factor[i], self.speed_cap)
         self.committed_lane[i] = -1
         self.stop_done_lane[i] = -1
+        self.lc_t0[i], self.lc_d0[i], self.lc_from[i] = -INF, 0.0, -1
         self.queue[i] = []
         self._fill_route(i)
         x, y, h, _ = self.net.pose(spot[0], spot[1])
@@ -658,15 +884,19 @@ class Traffic:
         d = self.d_static + self.wander_amp * np.sin(self.wander_w * t + self.wander_phase)
         lc = np.isfinite(self.lc_t0)
         yaw = h
+        self._lc_left = np.zeros(self.n)
         if lc.any():
             f = np.where(lc, (t - np.where(lc, self.lc_t0, 0.0)) / self.duration, 1.0)
-            d = d + self.lc_d0 * (1.0 - _smooth(f))
+            self._lc_left = np.where(lc, 1.0 - _smooth(f), 0.0)
+            d = d + self.lc_d0 * self._lc_left
             rate = -self.lc_d0 * 6.0 * np.clip(f, 0, 1) * (1.0 - np.clip(f, 0, 1)) / self.duration
             yaw = h + np.where(lc & (f < 1.0), np.arctan2(rate, np.maximum(self.v, 1.0)), 0.0)
             ended = lc & (f >= 1.0)
             if ended.any():
                 self.lc_t0[ended] = -INF
                 self.lc_d0[ended] = 0.0
+                self.lc_from[ended] = -1
+                self._lc_left[ended] = 0.0
         self.d = d
         self.x = x - np.sin(h) * d
         self.y = y + np.cos(h) * d

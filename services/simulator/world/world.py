@@ -245,7 +245,9 @@ class World:
             room = max(float(net.length[lane]) - s - 5.0, 0.0)
             v = min(float(rng.uniform(0.3, 0.7)) * limit, math.sqrt(2.0 * 2.0 * room))
             specs.append(VehicleSpec(id=f"npc-{k}", lane=lane, s=s, v=v))
-        self.traffic = Traffic(net, rng, specs, speed_cap=traffic.speed_cap, spawn_pool=pool)
+        self.traffic = Traffic(
+            net, rng, specs, speed_cap=traffic.speed_cap, spawn_pool=pool, lane_changes=traffic.lane_changes
+        )
         for i, actor in enumerate(sc.vehicles):
             if actor.trigger is not None:
                 self._triggers.append(("vehicle", i, actor.trigger))

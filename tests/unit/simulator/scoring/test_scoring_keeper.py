@@ -15,6 +15,9 @@ from services.simulator.scoring import ScoreKeeper, route_timeout
 
 
 def keeper(straight_map, straight_route, length=200.0, **kwargs) -> ScoreKeeper:
+    # Each test here checks one rule with hand-built frames, some of them off the road: without the
+    # generated roadside buildings and poles (their layout collisions: test_scoring_layout.py).
+    kwargs.setdefault("statics", False)
     return ScoreKeeper(straight_route(length), straight_map(), scenario="synthetic", seed=0, session="s", **kwargs)
 
 
