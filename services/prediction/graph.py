@@ -6,6 +6,11 @@ node to node along each lane and from a lane's last node to the first node of ev
 successor in the map's lane graph (:mod:`paas.maps.graph`, junction connectors included).
 Optional lane-change edges (``lane_change_cost`` not None) join each node to the node
 ``lane_change_length`` m ahead on an adjacent same-direction lane, weighted by that cost.
+Always built: the lateral neighbours ``left[i]`` / ``right[i]``, the node nearest to ``i`` on
+the adjacent same-direction *driving* lane of the same road section to the driver's left / right
+(-1: none; never on or to junction lanes, as the simulator's lane changes), used by the
+lane-change hypotheses (:mod:`~services.prediction.lane_change`); ``lane_left`` / ``lane_right``
+are the same per lane.
 
 The graph is kept as flat numpy arrays (CSR adjacency) for speed; :meth:`DenseLaneGraph.to_networkx`
 gives the equivalent ``networkx.DiGraph``.  :func:`build_dense_graph` caches the arrays in a
@@ -29,9 +34,22 @@ from paas.maps import DRIVABLE_LANE_TYPES, LaneKey, RoadMap
 
 log = logging.getLogger(__name__)
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 FOLLOW, LANE_CHANGE = 0, 1
-_ARRAYS = ("x", "y", "heading", "lane", "s", "edge_src", "edge_dst", "edge_weight", "edge_kind", "lane_first")
+_ARRAYS = (
+    "x",
+    "y",
+    "heading",
+    "lane",
+    "s",
+    "edge_src",
+    "edge_dst",
+    "edge_weight",
+    "edge_kind",
+    "lane_first",
+    "left",
+    "right",
+)
 
 
 def default_cache_dir() -> Path:
@@ -54,6 +72,8 @@ class DenseLaneGraph:
     edge_weight: np.ndarray
     edge_kind: np.ndarray
     lane_first: np.ndarray  # first node of each lane; lane_first[-1] == number of nodes
+    left: np.ndarray  # nearest node on the same-direction driving lane to the left, -1: none
+    right: np.ndarray  # the same to the right
     lane_keys: list[LaneKey]
     step: float
     from_cache: bool = False
@@ -80,6 +100,12 @@ class DenseLaneGraph:
         self._indptr = np.searchsorted(self.edge_src[order], np.arange(self.n_nodes + 1))
         self.lane_last = self.lane_first[1:] - 1
         self.lane_length = self.s[self.lane_last]
+        # Lane-level lateral neighbours (-1: none), from the node-level ones.
+        self.lane_left = np.full(len(self.lane_keys), -1, np.int64)
+        self.lane_right = np.full(len(self.lane_keys), -1, np.int64)
+        for side, out in ((self.left, self.lane_left), (self.right, self.lane_right)):
+            has = side >= 0
+            out[self.lane[has]] = self.lane[side[has]]
         # Successor lanes of each lane (follow edges out of its last node), as Python lists for the BFS.
         follow = self.edge_kind == FOLLOW
         cross = follow & (self.lane[self.edge_src] != self.lane[self.edge_dst])
@@ -173,12 +199,15 @@ def _build(
             dst.append(b)
             weight.append(np.full(len(a), float(lane_change_cost)))
             kind.append(np.full(len(a), LANE_CHANGE, dtype=np.int8))
+    left, right = _lateral_neighbours(road_map, keys, x, y, heading, lane_first, step)
     return DenseLaneGraph(
         x=x,
         y=y,
         heading=heading,
         lane=lane_of,
         s=s,
+        left=left,
+        right=right,
         edge_src=np.concatenate(src).astype(np.int64),
         edge_dst=np.concatenate(dst).astype(np.int64),
         edge_weight=np.concatenate(weight),
@@ -187,6 +216,57 @@ def _build(
         lane_keys=keys,
         step=step,
     )
+
+
+def _lateral_neighbours(
+    road_map: RoadMap,
+    keys: list[LaneKey],
+    x: np.ndarray,
+    y: np.ndarray,
+    heading: np.ndarray,
+    lane_first: np.ndarray,
+    step: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per node, the nearest node on the adjacent same-direction driving lane to its left / right (-1: none).
+
+    Adjacent = lane id +-1 of the same road section (OpenDRIVE ids never cross 0 within a side),
+    same driving direction, both of type ``driving`` and outside junctions.  The side comes from
+    the geometry (sign of the offset along the node's left normal); a neighbour node further than
+    ``step`` m along the lane (past the end of the shorter lane) does not count.
+    """
+    n = len(x)
+    left, right = np.full(n, -1, np.int64), np.full(n, -1, np.int64)
+    index = {k: i for i, k in enumerate(keys)}
+    lanes = road_map.lanes
+    for i, key in enumerate(keys):
+        lane = lanes[key]
+        if lane.type != "driving" or lane.in_junction:
+            continue
+        for other in (key.lane - 1, key.lane + 1):
+            if other == 0 or (other > 0) != (key.lane > 0):
+                continue
+            okey = LaneKey(key.road, key.section, other)
+            j = index.get(okey)
+            if j is None:
+                continue
+            olane = lanes[okey]
+            if olane.type != "driving" or olane.forward != lane.forward or olane.in_junction:
+                continue
+            a0, a1, b0, b1 = lane_first[i], lane_first[i + 1], lane_first[j], lane_first[j + 1]
+            dx = x[b0:b1][None, :] - x[a0:a1][:, None]
+            dy = y[b0:b1][None, :] - y[a0:a1][:, None]
+            near = np.argmin(dx * dx + dy * dy, axis=1)
+            rows = np.arange(a1 - a0)
+            ddx, ddy = dx[rows, near], dy[rows, near]
+            h = heading[a0:a1]
+            along = np.cos(h) * ddx + np.sin(h) * ddy
+            lateral = -np.sin(h) * ddx + np.cos(h) * ddy
+            ok = (np.abs(along) <= step) & (np.abs(lateral) > 0.5)
+            to_left = ok & (lateral > 0)
+            to_right = ok & (lateral < 0)
+            left[a0:a1][to_left] = b0 + near[to_left]
+            right[a0:a1][to_right] = b0 + near[to_right]
+    return left, right
 
 
 def map_digest(road_map: RoadMap, map_text: str | None = None) -> str:

@@ -11,7 +11,9 @@ speed instead of accelerating for ever.  Each hypothesis is rolled along its pat
 taking the most restrictive of two leaders (the smaller interaction term):
 
 * the nearest other road user on the same path (another vehicle or the ego whose matched node is
-  on the path ahead), moving on at its current speed;
+  on the path ahead), moving on with its observed acceleration (``leader_accel``: up to
+  ``LEAD_V_MAX``, or braking to a stop; a queue that moves off, a leader braking for what the model
+  does not see; at its current speed without it);
 * a standing leader at a stop line of the path whose light is red (if the vehicle can still stop
   braking at most ``hard_decel``) or yellow (if it can stop comfortably, at ``b``), or at the entry of
   a junction connector governed by a stop sign of the map (unless the vehicle is already at the line).
@@ -71,6 +73,9 @@ class IdmParams:
     """decay time of the observed-minus-model acceleration, s"""
     emergency_decel: float = 9.0
     """the model never brakes harder than this, m/s^2"""
+    leader_accel: bool = True
+    """the leader keeps its observed acceleration over the horizon (up to ``LEAD_V_MAX``, or braking to a
+    stop) instead of its current speed: a queue moving off, a leader braking for what the model does not see"""
 
 
 def curve_speeds(kappa: np.ndarray, a_lat: float) -> np.ndarray:
@@ -118,7 +123,8 @@ def idm_profiles(
     ``a0`` (H,): the observed acceleration (NaN: none, e.g. a standing vehicle's start): the model's
     first-step error ``a0 - a_idm(0)`` is kept as a residual decaying with time constant ``p.residual_tau`` (what the model cannot see, e.g. a
     driver yielding, still shows in the first second); ``lead_a`` (H,), when given, accelerates the
-    leader from ``lead_v`` (up to ``LEAD_V_MAX``): a standing queue that moves off.
+    leader from ``lead_v`` (up to ``LEAD_V_MAX``; a negative one brakes it to a stop): a queue
+    that moves off, a leader that brakes.
     """
     h, m = S.shape
     v = np.maximum(np.asarray(v0, float), 0.0).copy()
@@ -157,8 +163,10 @@ def idm_profiles(
     lead_gap = np.where(np.isfinite(lead_gap), lead_gap, FAR)
     stop_gap = np.where(np.isfinite(stop_gap), stop_gap, FAR)
     la = np.zeros(h) if lead_a is None else np.asarray(lead_a, float)
-    t_cap = np.clip((LEAD_V_MAX - lead_v)[:, None] / np.maximum(la, 1e-9)[:, None], 0.0, t[None, :])
-    t_cap = np.where(la[:, None] > 0, t_cap, 0.0)
+    # Accelerating up to LEAD_V_MAX, or braking to a stop: the leader's speed changes for t_cap, then holds.
+    t_up = np.clip((LEAD_V_MAX - lead_v)[:, None] / np.maximum(la, 1e-9)[:, None], 0.0, t[None, :])
+    t_down = np.clip(lead_v[:, None] / np.maximum(-la, 1e-9)[:, None], 0.0, t[None, :])
+    t_cap = np.where(la[:, None] > 0, t_up, np.where(la[:, None] < 0, t_down, 0.0))
     vl_t = lead_v[:, None] + la[:, None] * t_cap
     lead_pos = lead_gap[:, None] + lead_v[:, None] * t_cap + 0.5 * la[:, None] * t_cap**2 + vl_t * (t - t_cap)
     decay = np.exp(-t / p.residual_tau)

@@ -16,11 +16,18 @@ stamp, one sample every ``dt`` up to ``horizon``):
 * **vehicles approaching a junction** that could still stop comfortably before its connector: the
   most probable path also once stopping at the connector's entry (``yield_probability`` of its share:
   giving way under rules and traffic the model does not see);
+* **vehicles changing lanes**: with lateral evidence towards an adjacent same-direction lane (offset
+  and heading relative to the lane, :mod:`~services.prediction.lane_change`), also the target lane's
+  paths, joined smoothly from the vehicle's lateral position, with the calibrated logistic
+  probability ``p`` (the keep-lane hypotheses share ``1 - p``); vehicles without that evidence are
+  predicted exactly as without the model (``lane_change=None``);
 * **off-map vehicles** (no node match), **pedestrians** and **cyclists**: constant velocity;
   ``static`` actors: stationary;
 * unknown kinds and non-finite states are skipped with a logged warning.
 
-Nothing raises on bad input; ``stats`` counts what happened in the last call (``totals``: all calls).
+Nothing raises on bad input; ``stats`` counts what happened in the last call (``totals``: all calls);
+``last_lane_changes`` lists the vehicles of the last call offered a lane change (side, probability,
+evidence ``rate`` / ``offset`` and the indices of their lane-change hypotheses).
 
 Latency (issue #4): a frame is one batch, without per-vehicle Python work: one grid query matches
 every vehicle, :class:`~services.prediction.paths.PathSearch` answers all the path searches from
@@ -42,6 +49,7 @@ import numpy as np
 from paas.maps import DRIVABLE_LANE_TYPES, LaneKey, RoadMap
 from schemas.planner import MAX_HYPOTHESES, Prediction
 from schemas.session import Actor, GroundTruth
+from services.prediction import lane_change as lc
 from services.prediction import longitudinal as lon
 from services.prediction.graph import DenseLaneGraph, build_dense_graph
 from services.prediction.matching import NodeMatcher
@@ -76,6 +84,7 @@ class Predictor:
         interaction: bool = True,
         idm: lon.IdmParams | None = None,
         default_speed_limit: float = 11.0,
+        lane_change: lc.LaneChangeModel | None = lc.LaneChangeModel(),  # noqa: B008 (frozen dataclass)
     ) -> None:
         self.graph = graph or build_dense_graph(
             road_map,
@@ -96,6 +105,8 @@ class Predictor:
         self.max_hypotheses = max_hypotheses
         self.interaction = interaction
         self.idm = idm or lon.IdmParams()
+        self.lane_change = lane_change
+        self.last_lane_changes: dict[str, dict] = {}
         g = self.graph
         limits = {}
         for lane in road_map.lanes_of_type(DRIVABLE_LANE_TYPES):
@@ -134,6 +145,7 @@ class Predictor:
         """Hypotheses for every actor of ``gt`` that can be predicted (never raises on bad actors)."""
         self.stats = Counter()
         self.last_paths = {}
+        self.last_lane_changes = {}
         out: dict[str, list[Prediction]] = {}
         if not (math.isfinite(horizon) and math.isfinite(dt) and dt > 0 and horizon >= 0):
             self.stats["bad_request"] += 1
@@ -254,7 +266,8 @@ class Predictor:
         """(H, n + 1) IDM speed profiles of the hypotheses (paths N, arc lengths S; see longitudinal).
 
         ``starting`` (H,) marks the "may start" hypotheses of stopped vehicles: they ignore stop lines
-        (the light may turn green) and their leader, if standing, moves off at ``start_accel`` too;
+        (the light may turn green) and their leader, if standing, moves off at ``start_accel`` too (any
+        other leader keeps its observed acceleration, ``IdmParams.leader_accel``);
         ``holding`` (H,) marks the "keeps crawling" hypotheses: their desired speed is the current one;
         ``yielding`` (H,) the "gives way" ones: they stop at the entry of the next junction connector.
         """
@@ -263,7 +276,7 @@ class Predictor:
         occupant = np.where(valid, occ[N], -1)
         j = lon.first_hit((occupant >= 0) & (occupant != me[:, None]))
         who = occupant[rows, np.maximum(j, 0)]
-        u_v, u_len = users
+        u_v, u_len, u_a = users
         lead_gap = np.where(j > 0, S[rows, np.maximum(j, 0)] - 0.5 * (length + u_len[who]), np.inf)
         lead_v = np.where(j > 0, u_v[who], 0.0)
         light = np.where(valid, flags[N], 0)
@@ -275,7 +288,10 @@ class Predictor:
         # (having stopped, it is moving off).
         obey = np.where(kind == 1, need <= p.hard_decel, np.where(kind == 2, need <= p.b, stop_gap > p.at_line))
         stop_gap = np.where(obey & ~starting, stop_gap, np.inf)
-        lead_a = np.where(starting & (lead_v < self.stop_speed), self.start_accel, 0.0)
+        # The leader keeps its observed acceleration (up to LEAD_V_MAX, or to a stop; p.leader_accel);
+        # a standing one in front of a "may start" hypothesis moves off at start_accel.
+        observed = np.where(j > 0, u_a[who], 0.0) if p.leader_accel else np.zeros(H)
+        lead_a = np.where(starting & (lead_v < self.stop_speed), self.start_accel, observed)
         je = lon.first_hit(valid & self.junction_entry_nodes[N])
         entry_gap = np.where(je > 0, S[rows, np.maximum(je, 0)] - 0.5 * length, np.inf)
         stop_gap = np.where(yielding, np.minimum(stop_gap, entry_gap), stop_gap)
@@ -318,6 +334,8 @@ class Predictor:
         users: list = [*vehicles, ego] if ego is not None else vehicles
         state = np.array([(q.x, q.y, q.yaw, q.v, q.length) for q in users], float)
         acc = np.array([q.a for q in vehicles], float)
+        u_a = np.array([q.a for q in users], float)
+        u_a = np.where(np.isfinite(u_a), u_a, 0.0)  # the ego's is not checked like the actors'.
         matched = self.matcher.match_indices(state[:, 0], state[:, 1], state[:, 2])
         nodes = matched[: len(vehicles)]
         g = self.graph
@@ -338,7 +356,18 @@ class Predictor:
         stopped = v < self.stop_speed
         a = np.where(stopped, np.maximum(acc[ks], self.start_accel), acc[ks])
         dist = travelled_many(v, np.maximum(a, 0.0) if self.interaction else a, horizon) + self.margin
-        batch = self.search.batch(node, dist, v)
+        cand = None
+        if self.lane_change is not None:
+            sk = state[ks]
+            cand = lc.candidates(self.lane_change, g, node, sk[:, 0], sk[:, 1], sk[:, 2], v)
+        if cand is not None and len(cand[0]):
+            # One search for the keep-lane paths and the target lanes' (searches are independent per start).
+            rows, target = cand[0], cand[2]
+            both = self.search.batch(np.r_[node, target], np.r_[dist, dist[rows]], np.r_[v, v[rows]])
+            batch, lc_path, lc_geom = self._lane_changes(both, len(ks), cand, v)
+        else:
+            batch = self.search.batch(node, dist, v)
+            lc_path, lc_geom = np.zeros(len(batch.owner), bool), None
         self.last_paths = _LazyPaths(batch, [vehicles[k].id for k in ks.tolist()])
         # Hypotheses per vehicle: its paths; a stopped one only the first ("may start"), a crawling one
         # also "keeps crawling" on its first path, one approaching a junction also "gives way" there.
@@ -368,13 +397,32 @@ class Predictor:
         holding = hold[owner] & (q == 0)
         yielding = may_yield[owner] & (q == 0)
         ids = [vehicles[k].id for k in ks.tolist()]
+        if lc_geom is not None:
+            for j in np.flatnonzero(lc_geom[0] != 0).tolist():
+                self.last_lane_changes[ids[j]] = {
+                    "side": int(lc_geom[0][j]),
+                    "probability": float(lc_geom[4][j]),
+                    "rate": float(lc_geom[5][j]),
+                    "offset": float(lc_geom[6][j]),
+                }
         for j, aid in enumerate(ids):
             out[aid] = [self._still(vehicles[int(ks[j])], n, dt, 1.0 - self.start_probability)] if stopped[j] else []
         # The hypotheses' paths end to end, then padded to one (H, M) batch.
         plen = batch.count[path]
         ends = np.cumsum(plen)
         flat = batch.flat[np.repeat(batch.start[path] - (ends - plen), plen) + np.arange(int(ends[-1]))]
+        hstart = ends - plen
         X, Y, plen = padded_flat(g.x[flat], g.y[flat], plen, g.step, extra=int(20 / g.step) + 12)
+        is_lc = lc_path[path]
+        if is_lc.any():
+            r = np.flatnonzero(is_lc)
+            side, width, f0, length = (col[owner[r]] for col in lc_geom[:4])
+            cols = np.minimum(np.arange(X.shape[1])[None, :], plen[r][:, None] - 1)
+            heading = g.heading[flat[hstart[r][:, None] + cols]]
+            X[r], Y[r] = lc.shifted_path(X[r], Y[r], heading, side, width, f0, length)
+            self.stats["lane_change"] += len(np.unique(owner[r]))
+            for j, k in zip(owner[r].tolist(), (q[r] + stopped[owner[r]]).tolist(), strict=True):
+                self.last_lane_changes[ids[j]].setdefault("hypotheses", []).append(k)
         me = ks[owner]
         v0a, a0a = v[owner], a[owner]
         x0, y0, yaw0 = state[me, 0], state[me, 1], state[me, 2]
@@ -389,7 +437,7 @@ class Predictor:
             self._n, self._dt = n, dt
             flags = self._stop_flags(gt) if gt is not None else np.zeros(g.n_nodes, np.int8)
             speeds = self._speeds(
-                N, valid, S, me, occ, (u_v, u_len), v0a, a0a, u_len[me], flags, starting, holding, yielding
+                N, valid, S, me, occ, (u_v, u_len, u_a), v0a, a0a, u_len[me], flags, starting, holding, yielding
             )
         if speeds is not None and n % 2 == 0 and n >= 2:
             # Pure pursuit at twice the output step (half the per-step numpy calls), then linear
@@ -411,6 +459,58 @@ class Predictor:
         ):
             out[aid].append(Prediction(probability=p, dt=dt, x=x, y=y, yaw=yaw))
 
+    def _lane_changes(
+        self, both: PathBatch, n_vehicles: int, cand: tuple[np.ndarray, ...], v: np.ndarray
+    ) -> tuple[PathBatch, np.ndarray, tuple[np.ndarray, ...] | None]:
+        """Merge the lane-change paths of the vehicles with lateral evidence (see :mod:`lane_change`).
+
+        ``both`` holds the paths of the ``n_vehicles`` vehicles (owners ``0 .. n - 1``), then those from
+        the target nodes of the candidates ``cand`` (owners ``n + c``).  Returns the merged batch (per
+        vehicle: its keep-lane paths, probabilities times ``1 - p``, then up to ``max_paths``
+        target-lane paths sharing ``p``), a per-path lane-change flag and, per vehicle, (side (0:
+        none), W, f0, L, p, rate, offset) for the shifted geometry.
+        """
+        model = self.lane_change
+        rows, side, _, p, width, offset, rate = cand
+        mine = both.owner < n_vehicles
+        batch, lb = _select(both, np.flatnonzero(mine)), _select(both, np.flatnonzero(~mine))
+        lb.owner = lb.owner - n_vehicles
+        flags = np.zeros(len(batch.owner), bool)
+        n_keep = np.bincount(batch.owner, minlength=n_vehicles)
+        first = np.r_[True, lb.owner[1:] != lb.owner[:-1]] if len(lb.owner) else np.zeros(0, bool)
+        rank = np.arange(len(lb.owner)) - np.maximum.accumulate(np.where(first, np.arange(len(lb.owner)), 0))
+        room = np.minimum(model.max_paths, self.max_hypotheses - n_keep[rows])
+        take = np.flatnonzero((rank < room[lb.owner]) & (n_keep[rows][lb.owner] > 0))
+        if not len(take):
+            return batch, flags, None
+        node_count = n_vehicles
+        cand = lb.owner[take]  # candidate index per kept path
+        share = np.bincount(cand, weights=lb.probability[take], minlength=len(rows))
+        p_path = p[cand] * lb.probability[take] / np.where(share[cand] > 0, share[cand], 1.0)
+        has = np.bincount(cand, minlength=len(rows)) > 0
+        p_vehicle = np.zeros(node_count)
+        p_vehicle[rows[has]] = p[has]
+        keep_prob = batch.probability * (1.0 - p_vehicle[batch.owner])
+        owner = np.concatenate([batch.owner, rows[cand]])
+        order = np.argsort(owner, kind="stable")
+        merged = PathBatch(
+            owner=owner[order],
+            probability=np.concatenate([keep_prob, p_path])[order],
+            length=np.concatenate([batch.length, lb.length[take]])[order],
+            start=np.concatenate([batch.start, lb.start[take]])[order],
+            count=np.concatenate([batch.count, lb.count[take]])[order],
+            flat=batch.flat,
+            lane_sets=batch.lane_sets,
+            lane_set=np.concatenate([batch.lane_set, lb.lane_set[take]])[order],
+            lane_item=np.concatenate([batch.lane_item, lb.lane_item[take]])[order],
+        )
+        flags = np.concatenate([flags, np.ones(len(take), bool)])[order]
+        f0, length = lc.remaining(model, width, offset, rate, v[rows])
+        geom = [np.zeros(node_count) for _ in range(7)]
+        for q, values in zip(geom, (side, width, f0, length, p, rate, offset), strict=True):
+            q[rows[has]] = values[has]
+        return merged, flags, tuple(geom)
+
     def _entry_ahead_many(self, batch: PathBatch, rows: np.ndarray, v: np.ndarray, length: np.ndarray) -> np.ndarray:
         """:meth:`_entry_ahead` of paths ``rows`` of ``batch`` (vehicles at speeds ``v``, of ``length``)."""
         cnt = batch.count[rows]
@@ -421,6 +521,21 @@ class Predictor:
         gap = j * self.graph.step - 0.5 * length - self.idm.s0_stop
         ok = (j > 0) & (gap > 0.5)
         return ok & (v * v / (2.0 * np.where(ok, gap, 1.0)) <= self.idm.b)
+
+
+def _select(batch: PathBatch, rows: np.ndarray) -> PathBatch:
+    """The paths ``rows`` of ``batch`` (sharing its node and lane-set storage)."""
+    return PathBatch(
+        owner=batch.owner[rows],
+        probability=batch.probability[rows],
+        length=batch.length[rows],
+        start=batch.start[rows],
+        count=batch.count[rows],
+        flat=batch.flat,
+        lane_sets=batch.lane_sets,
+        lane_set=batch.lane_set[rows],
+        lane_item=batch.lane_item[rows],
+    )
 
 
 def _finite_state(actor: Actor) -> bool:

@@ -17,7 +17,13 @@ skipped.  Per prediction (see :func:`score`):
 
 Samples are "junction" when the vehicle is on or within ``junction_radius`` m of a junction lane
 centreline at any time of the prediction window (now + horizon), else "straight"; "moving" is the
-subset with v >= 0.5 m/s at prediction time.  Targets (issue): junction minFDE@3 s <= 1.5 m and
+subset with v >= 0.5 m/s at prediction time; "lane_change" the samples whose vehicle is, 3 s later,
+on a lane laterally adjacent (dense graph ``lane_left`` / ``lane_right``) to the lanes of its
+keep-lane paths (it changed lanes).  For the lane-change hypotheses
+(:mod:`~services.prediction.lane_change`) the report also gives the Brier score and NLL of the
+binary event "the lane-change hypothesis came true" (it had the smallest FDE@3 s) over the samples
+that were offered one; ``--fit-lane-change`` refits the logistic rule (every vehicle next to a
+same-direction lane gets a candidate) and prints its coefficients and scores.  Targets (issue): junction minFDE@3 s <= 1.5 m and
 <= half the CV FDE@3 s; miss rate <= 10 %.
 """
 
@@ -53,7 +59,7 @@ MOVING_SPEED = 0.5
 MAX_JUMP = 5.0
 """A ground-truth step longer than this within one tick is a teleport: the sample is skipped, m."""
 METRICS = ("ade3", "fde3", "min_ade3", "min_fde3", "ade5", "fde5", "min_ade5", "min_fde5", "miss", "brier", "nll")
-SPLITS = ("straight", "junction", "moving", "all")
+SPLITS = ("straight", "junction", "moving", "lane_change", "all")
 MODELS = ("ours", "cv")
 TARGETS = {
     "junction_min_fde3_m": 1.5,
@@ -166,6 +172,9 @@ class _Pending:
     speed: float
     ours: list[Prediction]
     cv: np.ndarray
+    lane_change: dict | None = None
+    keep_lanes: frozenset[int] = frozenset()
+    side_lanes: frozenset[int] = frozenset()
 
 
 @dataclass
@@ -186,6 +195,7 @@ def run_scenario(
     dt: float = 0.1,
     junction_radius: float = 20.0,
     result: QualityResult | None = None,
+    predictor_options: dict | None = None,
 ) -> QualityResult:
     """Predict every ``every`` s over ``seconds`` of sim time (+ ``horizon`` to score the last ones)."""
     from services.simulator.run import SimRun
@@ -195,7 +205,8 @@ def run_scenario(
     result = result if result is not None else QualityResult()
     scenario = load_scenario(name)
     run = SimRun(scenario, seed)
-    predictor = Predictor(run.world.roadmap)
+    predictor = Predictor(run.world.roadmap, **(predictor_options or {}))
+    g = predictor.graph
     junctions = JunctionIndex(run.world.roadmap)
     n = round(horizon / dt)
     step = dt / DT
@@ -228,6 +239,16 @@ def run_scenario(
         truth = dense[::step]
         ours = score(p.ours, truth, dt)
         cv = score([(1.0, p.cv)], truth, dt)
+        k3 = round(HORIZONS[0] / dt)
+        end, d = truth[k3], truth[min(k3 + 1, len(truth) - 1)] - truth[k3 - 1]
+        changed = False
+        if p.side_lanes and math.hypot(*d) > 0.3:
+            n3 = predictor.matcher.match(float(end[0]), float(end[1]), math.atan2(d[1], d[0]))
+            changed = n3 is not None and int(g.lane[n3]) in p.side_lanes and int(g.lane[n3]) not in p.keep_lanes
+        lane_change = None
+        if p.lane_change is not None:
+            fde = [float(np.hypot(*(_xy(h)[k3] - truth[k3]))) for h in p.ours]
+            lane_change = {**p.lane_change, "true": int(np.argmin(fde)) in p.lane_change["hypotheses"]}
         result.samples.append(
             {
                 "scenario": name,
@@ -236,6 +257,8 @@ def run_scenario(
                 "t": p.tick * DT,
                 "junction": junctions.near(dense[:: max(1, round(0.5 / DT))], junction_radius),
                 "moving": p.speed >= MOVING_SPEED,
+                "lane_change": changed,
+                "lane_change_hypothesis": lane_change,
                 "hypotheses": len(p.ours),
                 "ours": ours,
                 "cv": cv,
@@ -256,7 +279,9 @@ def run_scenario(
             for a in gt.actors:
                 if a.kind == "vehicle" and out.get(a.id):
                     cv = constant_velocity_xy(a.x, a.y, a.yaw, a.v, n, dt)
-                    pending.append(_Pending(tick, a.id, a.v, out[a.id], cv))
+                    keep, side = _lanes_around(predictor, a)
+                    lc = predictor.last_lane_changes.get(a.id)
+                    pending.append(_Pending(tick, a.id, a.v, out[a.id], cv, lc, keep, side))
         while pending and pending[0].tick + window <= tick:
             finish(pending.pop(0))
         # Forget the track samples no pending prediction needs any more.
@@ -277,6 +302,68 @@ def run_scenario(
     return result
 
 
+def _lanes_around(predictor: Predictor, actor) -> tuple[frozenset[int], frozenset[int]]:
+    """Lanes of the actor's keep-lane paths, and their lateral neighbours that are not among them."""
+    paths = predictor.last_paths.get(actor.id)
+    node = predictor.matcher.match(actor.x, actor.y, actor.yaw)
+    if not paths or node is None:
+        return frozenset(), frozenset()
+    g = predictor.graph
+    lane0 = int(g.lane[node])
+    keep = {j for p in paths if p.lanes and p.lanes[0] == lane0 for j in p.lanes}
+    side = {int(t[j]) for j in keep for t in (g.lane_left, g.lane_right) if t[j] >= 0} - keep
+    return frozenset(keep), frozenset(side)
+
+
+def lane_change_summary(samples: Sequence[dict]) -> dict:
+    """Brier / NLL of the lane-change hypotheses offered (event: it came true), with counts."""
+    from services.prediction.lane_change import brier_nll as binary_scores
+
+    offered = [s["lane_change_hypothesis"] for s in samples if s.get("lane_change_hypothesis")]
+    if not offered:
+        return {"offered": 0, "came_true": 0, "mean_p": math.nan, "brier": math.nan, "nll": math.nan}
+    p = np.array([o["probability"] for o in offered])
+    y = np.array([o["true"] for o in offered], float)
+    brier, nll = binary_scores(p, y)
+    return {"offered": len(offered), "came_true": int(y.sum()), "mean_p": float(p.mean()), "brier": brier, "nll": nll}
+
+
+def fit_lane_change(
+    scenarios: Sequence[str] = DEFAULT_SCENARIOS, seeds: Sequence[int] | None = None, seconds: float = 60.0
+) -> dict:
+    """Refit the lane-change logistic rule on the scenarios (every eligible vehicle gets a candidate)."""
+    from services.prediction import lane_change as lcm
+    from services.simulator.world.scenario import load_scenario
+
+    default = lcm.LaneChangeModel()
+    options = {"lane_change": lcm.LaneChangeModel(min_probability=0.0)}
+    result = QualityResult()
+    for name in scenarios:
+        for seed in seeds if seeds else [load_scenario(name).seed]:
+            run_scenario(name, seed, seconds, result=result, predictor_options=options)
+    cand = [s["lane_change_hypothesis"] for s in result.samples if s.get("lane_change_hypothesis")]
+    X = np.array([(c["rate"], c["offset"]) for c in cand], float).reshape(-1, 2)
+    y = np.array([c["true"] for c in cand], float)
+    beta = lcm.fit_logistic(X, y) if len(y) else np.full(3, math.nan)
+    fitted = lcm.sigmoid(beta[0] + X @ beta[1:]) if len(y) else np.zeros(0)
+    current = lcm.probability(default, X[:, 0], X[:, 1]) if len(y) else np.zeros(0)
+    base = np.full(len(y), y.mean() if len(y) else math.nan)
+    gate = current >= default.min_probability
+    return {
+        "candidates": len(y),
+        "came_true": int(y.sum()),
+        "coefficients": {"b0": float(beta[0]), "b_rate": float(beta[1]), "b_offset": float(beta[2])},
+        "fitted": dict(zip(("brier", "nll"), lcm.brier_nll(fitted, y), strict=True)) if len(y) else {},
+        "current": dict(zip(("brier", "nll"), lcm.brier_nll(current, y), strict=True)) if len(y) else {},
+        "base_rate": dict(zip(("brier", "nll"), lcm.brier_nll(base, y), strict=True)) if len(y) else {},
+        "current_gated": {
+            "offered": int(gate.sum()),
+            "came_true_offered": int(y[gate].sum()),
+            "came_true_missed": int(y[~gate].sum()),
+        },
+    }
+
+
 def evaluate(
     scenarios: Sequence[str] = DEFAULT_SCENARIOS,
     seeds: Sequence[int] | None = None,
@@ -285,6 +372,7 @@ def evaluate(
     horizon: float = 5.0,
     dt: float = 0.1,
     junction_radius: float = 20.0,
+    predictor_options: dict | None = None,
 ) -> dict:
     """Run every scenario × seed (None: each scenario's first seed); the aggregated report."""
     from services.simulator.world.scenario import load_scenario
@@ -295,7 +383,7 @@ def evaluate(
     result = QualityResult()
     for name in scenarios:
         for seed in seeds if seeds else [load_scenario(name).seed]:
-            run_scenario(name, seed, seconds, every, horizon, dt, junction_radius, result)
+            run_scenario(name, seed, seconds, every, horizon, dt, junction_radius, result, predictor_options)
     for r in result.runs:
         mine = [s for s in result.samples if s["scenario"] == r["scenario"] and s["seed"] == r["seed"]]
         for model in MODELS:
@@ -312,6 +400,7 @@ def evaluate(
                 or (split == "junction" and s["junction"])
                 or (split == "straight" and not s["junction"])
                 or (split == "moving" and s["moving"])
+                or (split == "lane_change" and s.get("lane_change"))
             ]
             rows[model][split] = aggregate(sel)
     lat = result.latency_ms
@@ -354,6 +443,7 @@ def evaluate(
         "rows": rows,
         "latency": latency,
         "targets": checks,
+        "lane_change_hypotheses": lane_change_summary(result.samples),
         "wall_s": time.perf_counter() - t0,
     }
 
@@ -402,6 +492,12 @@ def format_table(report: dict) -> str:
         value = c["value"]
         shown = f"{value:.1%}" if key == "miss_rate" else f"{value:.2f}"
         lines.append(f"  {key:<30} {shown:>7}  target {c['target']:<8} {'MET' if c['met'] else 'NOT MET'}")
+    lc = report.get("lane_change_hypotheses")
+    if lc:
+        lines.append(
+            f"lane-change hypotheses: offered {lc['offered']}, came true {lc['came_true']},"
+            f" mean p {lc['mean_p']:.2f}, Brier {lc['brier']:.3f}, NLL {lc['nll']:.3f} (event: it came true)"
+        )
     lines.append("CV is one hypothesis: its Brier/NLL are 0 by construction.")
     return "\n".join(lines)
 
@@ -420,7 +516,16 @@ def main(argv: list[str] | None = None) -> int:
         help="only the latency of a synthetic frame (50 vehicles + 50 pedestrians on Town01), no scenario runs",
     )
     ap.add_argument("--repeats", type=int, default=100, help="calls timed on the synthetic frame (default 100)")
+    ap.add_argument(
+        "--fit-lane-change",
+        action="store_true",
+        help="refit the lane-change probability rule (logistic) on the scenarios and print it",
+    )
     args = ap.parse_args(argv)
+    if args.fit_lane_change:
+        fit = fit_lane_change(args.scenarios, args.seeds, args.seconds)
+        print(json.dumps(fit, indent=2))
+        return 0
     from services.prediction.bench import bench, format_bench
 
     synthetic = bench(repeats=args.repeats)

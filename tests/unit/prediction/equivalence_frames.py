@@ -1,11 +1,15 @@
-r"""Fixed ground-truth frames and the predictions the pre-optimisation core made of them.
+r"""Fixed ground-truth frames and the predictions a reference core made of them.
 
-Used by test_equivalence.py: the optimised :class:`~services.prediction.predictor.Predictor`
-(issue #4, latency) must predict these frames as the implementation before that work did
-(commit b9463e8). The frames are stored, not regenerated, so the set does not move when the
-simulator changes: synthetic frames on Town01 (vehicles exactly on graph nodes: coincident
-lane-end / lane-start nodes tie in the matcher), and frames of the default quality scenarios
-(Town01, Town06, Town10HD: queues, red lights, junctions, merges).
+Used by test_equivalence.py: optimisations of :class:`~services.prediction.predictor.Predictor`
+must predict these frames as the recorded reference did.  First recorded from the core before the
+latency work of issue #4 (commit b9463e8, which the optimised core matched); re-recorded once since,
+deliberately, when leaders started to keep their observed acceleration in the IDM profiles
+(``IdmParams.leader_accel``, a change of outputs; with ``leader_accel=False`` the current core still
+matched the b9463e8 data), adding two frames with vehicles changing lanes (lane-change hypotheses).
+The frames are stored, not regenerated, so the set does not move when the simulator changes:
+synthetic frames on Town01 (vehicles exactly on graph nodes: coincident lane-end / lane-start nodes
+tie in the matcher), and frames of the default quality scenarios (Town01, Town06, Town10HD: queues,
+red lights, junctions, merges, lane changes).
 
 Regenerate (only when a behaviour change is intended) with
 ``PYTHONPATH=REF:. python -m tests.unit.prediction.equivalence_frames``, where ``REF/pred_ref`` is
@@ -47,8 +51,8 @@ SCENARIO_TICKS = {
     "red_light_queue": (60, 160, 300),
     "unprotected_left_turn": (80, 240),
     "right_turn_nearby_vehicle": (100,),
-    "long_route_mixed": (100, 400),
-    "merge_dense_traffic": (100, 300),
+    "long_route_mixed": (40, 100, 400),  # 40: four vehicles changing lanes
+    "merge_dense_traffic": (100, 240, 300),  # 240: one vehicle changing lanes
 }
 
 

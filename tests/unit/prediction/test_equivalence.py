@@ -1,10 +1,11 @@
 """The optimised prediction core predicts what the pre-optimisation core predicted.
 
-tests/unit/prediction/data holds 13 ground-truth frames (synthetic Town01 frames with vehicles
+tests/unit/prediction/data holds 15 ground-truth frames (synthetic Town01 frames with vehicles
 exactly on graph nodes, and frames of the five default quality scenarios on Town01, Town06 and
-Town10HD) and the predictions of the core before the latency work of issue #4 (commit b9463e8),
-for the default options and three variants (no interaction model, no turn weighting, lane-change
-edges); see equivalence_frames.py. Hypothesis count, order, owner and the stats counters must match
+Town10HD, two with vehicles changing lanes) and a reference core's predictions of them (first the
+core before the latency work of issue #4, commit b9463e8; re-recorded when leaders started to keep
+their observed acceleration), for the default options and three variants (no interaction model, no
+turn weighting, lane-change edges); see equivalence_frames.py. Hypothesis count, order, owner and the stats counters must match
 exactly; probabilities to 1e-9, trajectories to 2e-4 m / rad (they are stored as float32).
 """
 

@@ -87,6 +87,20 @@ def test_leader_moving_off_lets_the_queue_start():
     assert go[0, -1] > 2.0
 
 
+def test_braking_leader_stops_and_the_follower_stops_behind_it():
+    # Leader 20 m ahead at 8 m/s braking at 2 m/s^2: it stops after 16 m, 36 m ahead of the start.
+    v, s = profile(8.0, vt=10.0, lead_gap=20.0, lead_v=8.0, n=80, lead_a=np.array([-2.0]))
+    steady, _ = profile(8.0, vt=10.0, lead_gap=20.0, lead_v=8.0, n=80)
+    assert v[0, -1] < 0.2 and steady[0, -1] > 7.0  # a constant-speed leader would let it cruise on
+    assert 36.0 - s[0, -1] >= P.s0 - 0.3  # keeps (about) the minimum gap to where the leader stood still
+
+
+def test_accelerating_leader_is_followed_faster_but_not_beyond_the_desired_speed():
+    fast, _ = profile(5.0, vt=12.0, lead_gap=8.0, lead_v=5.0, n=50, lead_a=np.array([1.5]))
+    steady, _ = profile(5.0, vt=12.0, lead_gap=8.0, lead_v=5.0, n=50)
+    assert fast[0, -1] > steady[0, -1] + 2.0 and fast.max() <= 12.0 + 1e-9
+
+
 def test_cruise_speed_inverts_the_free_law():
     limit = np.array([20.0])
     v0 = 10.0
@@ -120,3 +134,26 @@ def test_lane_curvatures_of_a_circle_and_a_line():
     kappa = lon.lane_curvatures(heading, np.concatenate([s, s]), lane, 2)
     assert kappa[0] == pytest.approx(1.0 / r, rel=0.05)
     assert kappa[1] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_predictor_lets_the_follower_brake_with_a_braking_leader(tmp_path, frame):
+    from paas.maps import RoadMap, parse_xodr
+    from schemas.session import Actor
+    from services.prediction.graph import build_dense_graph
+    from services.prediction.predictor import Predictor
+    from tests.unit.prediction.test_prediction_graph_lc import XODR
+
+    path = tmp_path / "lc.xodr"
+    path.write_text(XODR)
+    road_map = RoadMap(parse_xodr(path))
+    g = build_dense_graph(road_map, map_text=XODR, use_cache=False)
+    gt = frame(
+        Actor(id="lead", kind="vehicle", x=30.0, y=-5.25, yaw=0.0, v=8.0, a=-3.0),
+        Actor(id="follow", kind="vehicle", x=15.0, y=-5.25, yaw=0.0, v=8.0),
+    )
+    with_accel = Predictor(road_map, graph=g).predict(gt)["follow"]
+    without = Predictor(road_map, graph=g, idm=lon.IdmParams(leader_accel=False)).predict(gt)["follow"]
+    end_with = max(h.x[-1] for h in with_accel)
+    end_without = max(h.x[-1] for h in without)
+    # The leader stops about 10.7 m on (at x ~ 40.7): the follower stays behind it; at constant speed it would not.
+    assert end_with < 40.7 - 4.5 + 0.5 < end_without
