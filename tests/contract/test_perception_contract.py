@@ -2,15 +2,12 @@
 
 from __future__ import annotations
 
-import base64
 import contextlib
 import itertools
-import json
 import math
 import queue
 import time
 
-import jsonschema
 import msgpack
 import msgspec
 import numpy as np
@@ -18,25 +15,12 @@ import pytest
 
 from paas import bus
 from paas.launcher import ServiceProcess, paas_command, running_services
-from schemas import jsonschema_export, keys
+from schemas import keys
 from schemas.session import EgoTruth, GroundTruth
 from services.simulator.sensors.lidar import Boxes, Lidar, LidarConfig
+from tests.support.json_schema import validate_wire
 
 SID = "perc-contract"
-
-
-def _validate(name, wire):
-    def json_form(obj):
-        if isinstance(obj, bytes):
-            return base64.b64encode(obj).decode()
-        if isinstance(obj, dict):
-            return {k: json_form(v) for k, v in obj.items()}
-        if isinstance(obj, list):
-            return [json_form(v) for v in obj]
-        return obj
-
-    schema = json.loads((jsonschema_export.OUT_DIR / f"{name}.json").read_text())
-    jsonschema.Draft202012Validator(schema).validate(json_form(wire))
 
 
 @pytest.mark.contract
@@ -73,7 +57,7 @@ def test_sweeps_in_tracks_out_and_bad_sweeps_answered_with_errors():
                 if k == 4:  # a corrupt sweep (count does not match the bytes) and one that does not decode at all
                     bus.publish(sess, keys.session_lidar(SID), msgspec.structs.replace(sweep, count=3), block=True)
                     err = msgpack.unpackb(tracks.get(timeout=15.0), raw=False)
-                    _validate("session_tracks", err)
+                    validate_wire("session_tracks", err)
                     assert err["status"] == "error" and err["error"]["code"] == "invalid_value"
                     assert msgpack.unpackb(dets.get(timeout=15.0), raw=False)["status"] == "error"
                     sess.put(keys.session_lidar(SID), b"\xc1garbage")
@@ -81,9 +65,9 @@ def test_sweeps_in_tracks_out_and_bad_sweeps_answered_with_errors():
                 last = msgpack.unpackb(tracks.get(timeout=15.0), raw=False)
                 d = msgpack.unpackb(dets.get(timeout=15.0), raw=False)
                 assert last["status"] == "ok" and last["tick"] == 2 * k, "the service kept running"
-            _validate("session_tracks", last)
-            _validate("session_detections", d)
-            _validate("session_lidar", msgpack.unpackb(bus.encode(sweep), raw=False))
+            validate_wire("session_tracks", last)
+            validate_wire("session_detections", d)
+            validate_wire("session_lidar", msgpack.unpackb(bus.encode(sweep), raw=False))
         finally:
             proc.stop()
             sub_t.undeclare()

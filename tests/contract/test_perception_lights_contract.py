@@ -11,15 +11,12 @@ keeps answering the simulator's frames. Also: the start-up helpers `bus.fetch_ma
 
 from __future__ import annotations
 
-import base64
 import contextlib
-import json
 import queue
 import re
 import subprocess
 import time
 
-import jsonschema
 import msgpack
 import msgspec
 import numpy as np
@@ -27,25 +24,11 @@ import pytest
 
 from paas import bus
 from paas.launcher import ServiceProcess, child_env, paas_command, running_services
-from schemas import jsonschema_export, keys
+from schemas import keys
 from schemas.camera import CameraImage, LightObservations
 from schemas.perception import TrackedObjects
 from schemas.session import GroundTruth, MapReply, Route
-
-
-def _validate(name, wire):
-    def json_form(obj):
-        if isinstance(obj, bytes):
-            return base64.b64encode(obj).decode()
-        if isinstance(obj, dict):
-            return {k: json_form(v) for k, v in obj.items()}
-        if isinstance(obj, list):
-            return [json_form(v) for v in obj]
-        return obj
-
-    schema = json.loads((jsonschema_export.OUT_DIR / f"{name}.json").read_text())
-    jsonschema.Draft202012Validator(schema).validate(json_form(wire))
-
+from tests.support.json_schema import validate_wire
 
 BAD_TICK = 10**6
 
@@ -147,8 +130,8 @@ def test_simulator_camera_gives_light_states_matching_the_ground_truth_and_bad_i
                 sub.undeclare()
 
     # Schema-valid on the wire: plain msgpack against the generated JSON Schema (the msgspec type decoded above).
-    _validate("session_light_observations", msgpack.unpackb(good[-1][0], raw=False))
-    _validate("session_light_observations", msgpack.unpackb(errors[0][0], raw=False))
+    validate_wire("session_light_observations", msgpack.unpackb(good[-1][0], raw=False))
+    validate_wire("session_light_observations", msgpack.unpackb(errors[0][0], raw=False))
     msgs = [m for _, m in good]
     sources = [m.pose_source for m in msgs]
     assert sources[-1] == "localization" and set(sources) <= {"ground_truth", "localization"}

@@ -2,35 +2,17 @@
 
 from __future__ import annotations
 
-import base64
-import json
 import math
 
-import jsonschema
 import msgpack
 import msgspec
 import numpy as np
 import pytest
 
-from schemas import jsonschema_export
 from schemas.perception import LidarSweep, PointsError
 from services.perception.pipeline import Perception
 from services.simulator.sensors.lidar import Boxes, Lidar, LidarConfig
-
-
-def _validator(name):
-    return jsonschema.Draft202012Validator(json.loads((jsonschema_export.OUT_DIR / f"{name}.json").read_text()))
-
-
-def _json_form(obj):
-    """msgpack bin -> the base64 string the JSON Schema describes (contentEncoding base64)."""
-    if isinstance(obj, bytes):
-        return base64.b64encode(obj).decode()
-    if isinstance(obj, dict):
-        return {k: _json_form(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_json_form(v) for v in obj]
-    return obj
+from tests.support.json_schema import validate_wire
 
 
 def test_a_moving_car_is_tracked_through_the_wire_format():
@@ -48,10 +30,10 @@ def test_a_moving_car_is_tracked_through_the_wire_format():
         )
         sweep = lidar.sweep_message(lidar.scan(ego, boxes), session="s1", tick=2 * (k + 1), stamp_end=round(t, 9))
         wire = msgspec.msgpack.encode(sweep)
-        _validator("session_lidar").validate(_json_form(msgpack.unpackb(wire, raw=False)))
+        validate_wire("session_lidar", msgpack.unpackb(wire, raw=False))
         dets, tracks = perception.process(msgspec.msgpack.decode(wire, type=LidarSweep), ego)
-    _validator("session_detections").validate(msgpack.unpackb(msgspec.msgpack.encode(dets), raw=False))
-    _validator("session_tracks").validate(msgpack.unpackb(msgspec.msgpack.encode(tracks), raw=False))
+    validate_wire("session_detections", msgpack.unpackb(msgspec.msgpack.encode(dets), raw=False))
+    validate_wire("session_tracks", msgpack.unpackb(msgspec.msgpack.encode(tracks), raw=False))
     [o] = tracks.objects
     assert o.kind == "vehicle" and tracks.frame == "map" and tracks.stamp == pytest.approx(1.5)
     assert math.hypot(o.x - car[0], o.y - car[1]) < 0.5
