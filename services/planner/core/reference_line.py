@@ -21,7 +21,8 @@ from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_banded
+from scipy.linalg import LinAlgError
+from scipy.linalg.lapack import dgtsv
 
 STANDSTILL_SPEED = 0.01
 """Below this speed (m/s) a sample counts as standing still: its heading is not the direction of motion."""
@@ -71,22 +72,44 @@ class NaturalCubic:
 
     Second derivatives M from the tridiagonal system h_{i-1} M_{i-1} + 2 (h_{i-1} + h_i) M_i + h_i M_{i+1}
     = 6 (dy_i / h_i - dy_{i-1} / h_{i-1}); each interval is then a cubic in t = u - u_i.
+    y may be (c, n): c splines on the same knots, evaluated together (values then (c, ...)).
     """
 
     def __init__(self, u: np.ndarray, y: np.ndarray, m: np.ndarray | None = None):
         self.knots = u
         if m is None:
-            m = natural_moments(u, y[:, None])[:, 0]
+            m = natural_moments(u, y.reshape(-1, u.size).T).T.reshape(y.shape)
         h = np.diff(u)
-        self.c0 = y[:-1]
-        self.c1 = np.diff(y) / h - h * (2.0 * m[:-1] + m[1:]) / 6.0
-        self.c2 = 0.5 * m[:-1]
-        self.c3 = np.diff(m) / (6.0 * h)
+        coef = np.empty((4,) + y.shape[:-1] + (u.size - 1,))
+        coef[0] = y[..., :-1]
+        coef[1] = np.diff(y) / h - h * (2.0 * m[..., :-1] + m[..., 1:]) / 6.0
+        coef[2] = 0.5 * m[..., :-1]
+        coef[3] = np.diff(m) / (6.0 * h)
+        self._coef = coef
+        self.c0, self.c1, self.c2, self.c3 = coef
+
+    def row(self, j: int) -> NaturalCubic:
+        """Spline j of a stacked (c, n) spline, sharing its coefficients."""
+        out = NaturalCubic.__new__(NaturalCubic)
+        out.knots, out._coef = self.knots, self._coef[:, j]
+        out.c0, out.c1, out.c2, out.c3 = out._coef
+        return out
 
     def interval(self, u):
         """Index of the knot interval of u and the local parameter t = u - u_i."""
-        i = np.clip(np.searchsorted(self.knots, u, side="right") - 1, 0, self.c0.size - 1)
-        return i, u - self.knots[i]
+        i = np.minimum(np.maximum(np.searchsorted(self.knots, u, side="right") - 1, 0), self.knots.size - 2)
+        return i, u - self.knots.take(i)
+
+    def interval_sorted(self, u: np.ndarray):
+        """`interval` for a 1-D non-decreasing u (a dense grid): the same integers, counted the other way.
+
+        #knots <= u_j is the number of knots k whose first grid index not below them,
+        searchsorted(u, knot_k, 'left'), is <= j: one search per knot instead of one per grid point.
+        """
+        first = np.searchsorted(u, self.knots, side="left")
+        count = np.cumsum(np.bincount(first, minlength=u.size + 1)[: u.size])
+        i = np.minimum(np.maximum(count - 1, 0), self.knots.size - 2)
+        return i, u - self.knots.take(i)
 
     def derivatives(self, u, at=None):
         """Value and first three derivatives at u (clamped to the knot range's end intervals).
@@ -94,7 +117,7 @@ class NaturalCubic:
         `at` = interval(u) when already known (splines sharing the knots share it).
         """
         i, t = self.interval(u) if at is None else at
-        c0, c1, c2, c3 = self.c0[i], self.c1[i], self.c2[i], self.c3[i]
+        c0, c1, c2, c3 = self._coef.take(i, axis=-1)
         f = c0 + t * (c1 + t * (c2 + t * c3))
         f1 = c1 + t * (2.0 * c2 + 3.0 * c3 * t)
         f2 = 2.0 * c2 + 6.0 * c3 * t
@@ -103,7 +126,7 @@ class NaturalCubic:
     def first_derivative(self, u, at=None):
         """dy/du at u (as `derivatives(u)[1]`, without the other terms)."""
         i, t = self.interval(u) if at is None else at
-        c1, c2, c3 = self.c1[i], self.c2[i], self.c3[i]
+        c1, c2, c3 = self._coef[1:].take(i, axis=-1)
         return c1 + t * (2.0 * c2 + 3.0 * c3 * t)
 
 
@@ -114,12 +137,36 @@ def natural_moments(u: np.ndarray, y: np.ndarray) -> np.ndarray:
     m = np.zeros(y.shape)
     if n > 2:
         slope = np.diff(y, axis=0) / h[:, None]
-        ab = np.zeros((3, n - 2))
-        ab[0, 1:] = h[1:-1]
-        ab[1] = 2.0 * (h[:-1] + h[1:])
-        ab[2, :-1] = h[1:-1]
-        m[1:-1] = solve_banded((1, 1), ab, 6.0 * np.diff(slope, axis=0))
+        diag = 2.0 * (h[:-1] + h[1:])
+        rhs = 6.0 * np.diff(slope, axis=0)
+        if n > 3:
+            # LAPACK's tridiagonal solver, as solve_banded((1, 1), ab, rhs) calls it, without its input
+            # checks (sub- and super-diagonal are both h[1:-1]; dgtsv works on copies).
+            off = h[1:-1]
+            *_, sol, info = dgtsv(off, diag, off, rhs)
+            if info != 0:
+                raise LinAlgError("singular matrix")
+            m[1:-1] = sol
+        else:
+            m[1:-1] = rhs / diag[:, None]  # one unknown: solve_banded divides by the diagonal
     return m
+
+
+def _grid(stop: float, n: int) -> np.ndarray:
+    """np.linspace(0.0, stop, n) for n >= 2, as numpy computes it (arange * step, exact end), without its
+    argument handling."""
+    g = np.arange(n, dtype=float)
+    g *= stop / (n - 1)
+    g[-1] = stop
+    return g
+
+
+def _forward_diff(c: np.ndarray) -> np.ndarray:
+    """np.append(np.diff(c), 0) along the last axis (of every row at once for a 2-D c)."""
+    out = np.empty_like(c)
+    np.subtract(c[..., 1:], c[..., :-1], out=out[..., :-1])
+    out[..., -1] = 0
+    return out
 
 
 def _unwrap(h: np.ndarray) -> np.ndarray:
@@ -131,16 +178,28 @@ def _unwrap(h: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class TableView:
-    """The dense table as arrays of one dtype (x, y shifted by an origin), for linear interpolation."""
+    """The dense table as arrays of one dtype (x, y shifted by an origin), for linear interpolation.
+
+    With `tab`/`slope_tab` (the columns as rows of one (7, N) array) a lookup of several columns
+    gathers all rows at once: the same numbers, a few numpy calls instead of two per column.
+    """
 
     cols: tuple  # x, y, heading, cos, sin, kappa, dkappa
     slopes: tuple  # forward differences of cols
     s0: np.generic
     inv_step: np.generic
     n_last: int
+    tab: np.ndarray | None = None  # (7, N): cols stacked, or None
+    slope_tab: np.ndarray | None = None  # (7, N): slopes stacked
+
+    @staticmethod
+    def stacked(tab: np.ndarray, slope_tab: np.ndarray, s0, inv_step) -> TableView:
+        """A view over (7, N) column and slope arrays (rows shared, not copied)."""
+        return TableView(tuple(tab), tuple(slope_tab), s0, inv_step, tab.shape[1] - 2, tab, slope_tab)
 
     @staticmethod
     def of(line: ReferenceLine, origin_x: float, origin_y: float, dtype) -> TableView:
+        """The view computed column by column (the reference for the faster construction in ReferenceLine)."""
         h = line.table_heading
         cols = [
             line.table_x - origin_x,
@@ -158,8 +217,15 @@ class TableView:
     def shifted(self, line: ReferenceLine, origin_x: float, origin_y: float) -> TableView:
         """This view with x, y relative to another origin (the other columns are shared, not copied)."""
         dtype = self.cols[0].dtype
+        if self.tab is not None:
+            xy = np.empty((2, self.tab.shape[1]), dtype=dtype)
+            xy[0] = line.table_x - origin_x
+            xy[1] = line.table_y - origin_y
+            tab = np.concatenate([xy, self.tab[2:]])
+            slope_tab = np.concatenate([_forward_diff(xy), self.slope_tab[2:]])
+            return TableView.stacked(tab, slope_tab, self.s0, self.inv_step)
         xy = tuple(np.asarray(c - o, dtype=dtype) for c, o in ((line.table_x, origin_x), (line.table_y, origin_y)))
-        xy_slopes = tuple(np.append(np.diff(c), c.dtype.type(0)) for c in xy)
+        xy_slopes = tuple(_forward_diff(c) for c in xy)
         return TableView(xy + self.cols[2:], xy_slopes + self.slopes[2:], self.s0, self.inv_step, self.n_last)
 
     def sample_frame(self, s, columns=(0, 1, 2, 3, 4, 5, 6)):
@@ -168,6 +234,9 @@ class TableView:
         f = (s - self.s0) * self.inv_step
         i = np.clip(f.astype(np.intp), 0, self.n_last)
         w = f - i.astype(f.dtype)
+        if self.tab is not None and len(columns) > 2:
+            out = self.tab.take(i, axis=1) + w * self.slope_tab.take(i, axis=1)
+            return tuple(out[c] for c in columns)
         return tuple(np.take(self.cols[c], i) + w * np.take(self.slopes[c], i) for c in columns)
 
 
@@ -181,7 +250,7 @@ class ReferenceLine:
             raise ReferencePathError("reference_path: x and y must be 1-D arrays of equal length")
         if x.size < 2:
             raise ReferencePathError(f"reference_path: needs at least 2 points, got {x.size}")
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+        if not (np.isfinite(x).all() and np.isfinite(y).all()):
             raise ReferencePathError("reference_path: contains NaN or inf")
         seg = np.hypot(np.diff(x), np.diff(y))
         bad = np.flatnonzero(seg < min_spacing)
@@ -191,35 +260,41 @@ class ReferenceLine:
             )
         u = np.concatenate([[0.0], np.cumsum(seg)])
         m = natural_moments(u, np.stack([x, y], axis=1))  # x and y share the knots: one solve
-        sx, sy = NaturalCubic(u, x, m[:, 0]), NaturalCubic(u, y, m[:, 1])
+        sxy = NaturalCubic(u, np.stack([x, y]), m.T)  # x and y evaluated together
+        sx, sy = sxy.row(0), sxy.row(1)
         # Arc length of the spline by dense trapezoidal integration of |r'(u)|; s <-> u by
         # interpolation of that table (u is within 1e-3 of s, so the map is smooth and near identity).
         n_fine = max(int(u[-1] / 0.05) + 2, 16)
-        uf = np.linspace(0.0, u[-1], n_fine)
-        at = sx.interval(uf)
-        speed = np.hypot(sx.first_derivative(uf, at), sy.first_derivative(uf, at))
-        sf = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(uf))])
+        uf = _grid(float(u[-1]), n_fine)
+        dxy = sxy.first_derivative(uf, sx.interval_sorted(uf))
+        speed = np.hypot(dxy[0], dxy[1])
+        sf = np.empty(n_fine)
+        sf[0] = 0.0
+        np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(uf), out=sf[1:])
         self.length = float(sf[-1])
         self.input_s = np.interp(u, uf, sf)
         """Arc length of each input polyline point (the spline passes through them)."""
-        self._x, self._y, self._sf, self._uf = sx, sy, sf, uf
+        self._xy, self._x, self._y, self._sf, self._uf = sxy, sx, sy, sf, uf
         self.step = float(step)
         self.extension = float(extension)
         self._views: dict = {}
         self._tabulate()
 
     # ----------------------------------------------------------------- exact spline
-    def _spline_eval(self, s):
+    def _spline_eval(self, s, *, grid: bool = False):
         """x, y, heading, curvature, dcurvature/ds of the spline at s within [0, length].
 
         Derivatives are taken in the chord parameter u; curvature is parameter-invariant and
-        dkappa/ds = (dkappa/du) / |r'(u)|.
+        dkappa/ds = (dkappa/du) / |r'(u)|. `grid`: s is a non-decreasing 1-D grid within [0, length].
         """
-        s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
-        u = np.interp(s, self._sf, self._uf)
-        at = self._x.interval(u)
-        x, dx, ddx, dddx = self._x.derivatives(u, at)
-        y, dy, ddy, dddy = self._y.derivatives(u, at)
+        if grid:
+            u = np.interp(s, self._sf, self._uf)
+            at = self._x.interval_sorted(u)
+        else:
+            s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+            u = np.interp(s, self._sf, self._uf)
+            at = self._x.interval(u)
+        (x, y), (dx, dy), (ddx, ddy), (dddx, dddy) = self._xy.derivatives(u, at)
         q = dx * dx + dy * dy
         num = dx * ddy - dy * ddx
         kappa = num / q**1.5
@@ -229,27 +304,47 @@ class ReferenceLine:
         return x, y, np.arctan2(dy, dx), kappa, dkappa
 
     def _tabulate(self):
-        """Dense table from -extension to length + extension; straight beyond the ends."""
+        """Dense table from -extension to length + extension; straight beyond the ends.
+
+        The columns (x, y, heading, cos, sin, kappa, dkappa) are the rows of one (7, N) array, so the
+        forward differences and the dtype conversions of `view` are one operation for all of them;
+        cos and sin are evaluated on the spline part only (the extensions repeat its end values).
+        The numbers are those of `TableView.of(self, 0, 0, float64)`.
+        """
         n_in = int(np.ceil(self.length / self.step)) + 1
-        s_in = np.linspace(0.0, self.length, n_in)
+        s_in = _grid(self.length, n_in)
         self.step = float(s_in[1] - s_in[0]) if n_in > 1 else self.step
         n_ext = int(np.ceil(self.extension / self.step))
         s_pre = -self.step * np.arange(n_ext, 0, -1)
         s_post = self.length + self.step * np.arange(1, n_ext + 1)
-        x, y, h, k, dk = self._spline_eval(s_in)
+        x, y, h, k, dk = self._spline_eval(s_in, grid=True)
         h = _unwrap(h)
         h0, h1 = h[0], h[-1]
-        xs = np.concatenate([x[0] + s_pre * np.cos(h0), x, x[-1] + (s_post - self.length) * np.cos(h1)])
-        ys = np.concatenate([y[0] + s_pre * np.sin(h0), y, y[-1] + (s_post - self.length) * np.sin(h1)])
-        zeros = np.zeros(n_ext)
+        a, b = n_ext, n_ext + n_in
+        tab = np.empty((7, b + n_ext))
+        tab[0, :a] = x[0] + s_pre * np.cos(h0)
+        tab[0, a:b] = x
+        tab[0, b:] = x[-1] + (s_post - self.length) * np.cos(h1)
+        tab[1, :a] = y[0] + s_pre * np.sin(h0)
+        tab[1, a:b] = y
+        tab[1, b:] = y[-1] + (s_post - self.length) * np.sin(h1)
+        tab[2, a:b] = h
+        np.cos(h, out=tab[3, a:b])
+        np.sin(h, out=tab[4, a:b])
+        tab[5, a:b] = k
+        tab[6, a:b] = dk
+        tab[2:, :a] = tab[2:, a : a + 1]
+        tab[5:, :a] = 0.0
+        tab[2:, b:] = tab[2:, b - 1 : b]
+        tab[5:, b:] = 0.0
         self.table_s = np.concatenate([s_pre, s_in, s_post])
-        self.table_x = xs
-        self.table_y = ys
-        self.table_heading = np.concatenate([zeros + h0, h, zeros + h1])
-        self.table_kappa = np.concatenate([zeros, k, zeros])
-        self.table_dkappa = np.concatenate([zeros, dk, zeros])
+        self.table_x, self.table_y, self.table_heading = tab[0], tab[1], tab[2]
+        self.table_kappa, self.table_dkappa = tab[5], tab[6]
         self._s0 = float(self.table_s[0])
-        self._table = TableView.of(self, 0.0, 0.0, np.float64)
+        self._tab = tab
+        self._table = TableView.stacked(
+            tab, _forward_diff(tab), np.float64(self.table_s[0]), np.float64(1.0 / self.step)
+        )
 
     # ----------------------------------------------------------------- fast lookup
     def sample(self, s):
@@ -277,9 +372,8 @@ class ReferenceLine:
         base = self._views.get(key)
         if base is None:
             # The columns of the float64 table, converted (the same numbers as converting each one).
-            cols = tuple(np.asarray(c, dtype=dtype) for c in self._table.cols)
-            slopes = tuple(np.append(np.diff(c), c.dtype.type(0)) for c in cols)
-            base = TableView(cols, slopes, key.type(self.table_s[0]), key.type(1.0 / self.step), self.table_s.size - 2)
+            tab = self._tab.astype(dtype)
+            base = TableView.stacked(tab, _forward_diff(tab), key.type(self.table_s[0]), key.type(1.0 / self.step))
             self._views[key] = base
         return base.shifted(self, origin_x, origin_y)
 
@@ -402,7 +496,9 @@ class ReferenceLine:
         rows = max(1, 262_144 // max(cs.size, 1))
         for a in range(0, px.size, rows):
             b = min(a + rows, px.size)
-            s[a:b] = cs[np.argmin(cc - pts[a:b] @ cm, axis=1)]
+            dist = pts[a:b] @ cm
+            np.subtract(cc, dist, out=dist)  # in place: one (rows, C) temporary less
+            s[a:b] = cs[np.argmin(dist, axis=1)]
         for _ in range(10):
             rx, ry, c, sn, k = self._frame(s, exact)
             ex, ey = px - rx, py - ry
