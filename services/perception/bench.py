@@ -8,8 +8,9 @@ tracker, ego pose from ground truth). Scored against the world's ground truth by
 :mod:`services.perception.scoring`: ground-truth objects within the detector's range with >= 3 LiDAR
 returns are the positives (fewer: don't care).
 
-Printed: detection AP at BEV IoU 0.5 (vehicles) / 0.3 (pedestrians) per range bin, precision/recall at
-IoU and at centre distance (2 m / 1 m); tracking MOTA, id switches (per 100 sweeps), position, speed
+Printed: detection AP at BEV IoU 0.5 (vehicles) / 0.3 (pedestrians, cyclists) per range bin, for
+cyclists also at KITTI's BEV IoU 0.5 ("ap_iou_0.5"), precision/recall at IoU and at centre distance
+(2 m / 1 m / 1 m); tracking MOTA, id switches (per 100 sweeps), position, speed
 and velocity RMSE, heading error of moving objects; latency per sweep of each stage (median, p95).
 """
 
@@ -26,10 +27,23 @@ import numpy as np
 
 from schemas.perception import LidarSweep
 from services.perception.pipeline import Perception
-from services.perception.scoring import RANGE_BINS, DetectionScore, TrackingScore, Truth, rmse
+from services.perception.scoring import IOU_THRESHOLD, RANGE_BINS, DetectionScore, TrackingScore, Truth, rmse
 
 DEFAULT_SCENARIOS = ("junction_pedestrians", "merge_dense_traffic", "pedestrian_behind_parked_car", "red_light_queue")
-CLASSES = ("vehicle", "pedestrian")
+CLASSES = ("vehicle", "pedestrian", "cyclist")
+STRICT_IOU = {**IOU_THRESHOLD, "cyclist": 0.5}  # KITTI's BEV threshold for cyclists, reported beside 0.3
+
+
+class DetectionScores:
+    """One detector's detection scores: at IOU_THRESHOLD, and at STRICT_IOU (cyclists at IoU 0.5)."""
+
+    def __init__(self) -> None:
+        self.score = DetectionScore()
+        self.strict = DetectionScore(iou=dict(STRICT_IOU))
+
+    def add(self, detections, truths: list[Truth]) -> None:
+        self.score.add(detections, truths)
+        self.strict.add(detections, truths)
 
 
 def truths(gt, scan, max_range: float) -> tuple[list[Truth], list[Truth]]:
@@ -112,7 +126,7 @@ def compare(scenarios: Sequence[str], seed: int | None, seconds: float, kinds: S
     from services.perception.detector import DetectorConfig
 
     cfgs = [DetectorConfig(kind=k) for k in kinds]
-    det = [DetectionScore() for _ in kinds]
+    det = [DetectionScores() for _ in kinds]
     trk = [TrackingScore() for _ in kinds]
     keys = ("scan", "scan_cpu", "wire", "detect", "track", "perception", "perception_cpu")
     lat: list[dict[str, list[float]]] = [{k: [] for k in keys} for _ in kinds]
@@ -125,8 +139,9 @@ def compare(scenarios: Sequence[str], seed: int | None, seconds: float, kinds: S
     }
 
 
-def _report(sweeps: dict, detector: str, det: DetectionScore, trk: TrackingScore, lat: dict) -> dict:
+def _report(sweeps: dict, detector: str, both: DetectionScores, trk: TrackingScore, lat: dict) -> dict:
     detection = {}
+    det = both.score
     for kind in CLASSES:
         p, r = det.precision_recall(kind)
         cp, cr = det.centre_precision_recall(kind)
@@ -148,6 +163,10 @@ def _report(sweeps: dict, detector: str, det: DetectionScore, trk: TrackingScore
             "centre_recall": cr,
             "bins": bins,
         }
+        if STRICT_IOU[kind] != IOU_THRESHOLD[kind]:
+            detection[kind]["ap_iou_0.5"] = both.strict.ap(kind)
+            for (lo, hi), b in zip(RANGE_BINS, bins.values(), strict=True):
+                b["ap_iou_0.5"] = both.strict.ap(kind, lo, hi)
     tracking = {
         "frames": trk.frames,
         "gt": trk.gt,
@@ -195,7 +214,7 @@ def format_comparison(res: dict) -> str:
     for label, key in (("detect median ms", "detect"), ("percep. median ms", "perception")):
         vals = " ".join(f"{res['results'][k]['latency'][key].get('median_ms', float('nan')):>15.1f}" for k in kinds)
         out.append(f"{label:<27} {vals}")
-    out.append("(AP at BEV IoU 0.5 vehicles, 0.3 pedestrians; latency: wall time per sweep on this machine)")
+    out.append("(AP at BEV IoU 0.5 vehicles, 0.3 pedestrians and cyclists; latency: wall time per sweep here)")
     for k in kinds:
         out += ["", f"=== {k} ===", format_report(res["results"][k])]
     return "\n".join(out)
@@ -217,7 +236,10 @@ def format_report(res: dict) -> str:
         for b, v in d["bins"].items():
             pr = f" {v['precision']:>6.3f} {v['recall']:>6.3f}" if "precision" in v else ""
             out.append(f"{'':<11} {b:<9} {v['positives']:>5} {v['ap']:>6.3f}{pr}")
-    out.append("(AP / P / R at BEV IoU 0.5 vehicles, 0.3 pedestrians; 'ctr': centre within 2 m / 1 m)")
+        if "ap_iou_0.5" in d:
+            bins05 = "  ".join(f"{b} {v['ap_iou_0.5']:.3f}" for b, v in d["bins"].items())
+            out.append(f"{'':<11} AP at IoU 0.5: {d['ap_iou_0.5']:.3f}  ({bins05})")
+    out.append("(AP / P / R at BEV IoU 0.5 vehicles, 0.3 pedestrians and cyclists; 'ctr': centre within 2 m / 1 m)")
     t = res["tracking"]
     out += [
         "",

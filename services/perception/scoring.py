@@ -50,6 +50,7 @@ class DetectionScore:
     """Accumulates detections over sweeps; AP and P/R per class and range bin."""
 
     min_points: int = 3
+    iou: dict[str, float] = field(default_factory=lambda: dict(IOU_THRESHOLD))  # BEV IoU threshold per class
     # per class: list of (confidence, tp, range) of every detection not on a don't-care object
     dets: dict[str, list[tuple[float, bool, float]]] = field(default_factory=dict)
     positives: dict[str, list[float]] = field(default_factory=dict)  # ranges of the positives
@@ -66,7 +67,7 @@ class DetectionScore:
             rows = self.dets.setdefault(kind, [])
             used = [False] * len(pos)
             used_c = [False] * len(pos)
-            thr, cthr = IOU_THRESHOLD[kind], CENTRE_THRESHOLD[kind]
+            thr, cthr = self.iou[kind], CENTRE_THRESHOLD[kind]
             for d in ds:
                 box = (d.x, d.y, d.yaw, d.length, d.width)
                 rng = math.hypot(d.x, d.y)

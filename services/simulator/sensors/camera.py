@@ -72,6 +72,7 @@ COLOURS = {
     "pole": (110, 110, 115),
     "vehicle": (40, 80, 170),
     "pedestrian": (190, 90, 60),
+    "cyclist": (130, 80, 150),  # purple: far from the lamp colours the light classifier reads
     "housing": (38, 38, 40),
 }
 SUN = np.array([0.45, 0.30, 0.84])  # direction to the sun, map frame (normalised below)

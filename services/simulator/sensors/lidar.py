@@ -334,9 +334,10 @@ def _slabs(axes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def actor_boxes(world) -> tuple[Boxes, list[str], list[str]]:
-    """The World's NPC vehicles and pedestrians as Boxes (labels 0..n-1), their ids and kinds."""
+    """The World's NPC vehicles (cyclists among them) and pedestrians as Boxes (labels 0..n-1), ids and kinds."""
     tr, pd = world.traffic, world.peds
     nv, npd = tr.n, pd.n
+    bike = np.asarray(tr.cyclist, dtype=bool)
     boxes = Boxes(
         x=np.concatenate((tr.x, pd.x)).astype(float),
         y=np.concatenate((tr.y, pd.y)).astype(float),
@@ -345,6 +346,12 @@ def actor_boxes(world) -> tuple[Boxes, list[str], list[str]]:
         width=np.concatenate((tr.width, pd.width)).astype(float),
         height=np.concatenate((tr.height, pd.height)).astype(float),
         label=np.arange(nv + npd, dtype=np.int64),
-        reflectivity=np.concatenate((np.full(nv, REFLECTIVITY["vehicle"]), np.full(npd, REFLECTIVITY["pedestrian"]))),
+        reflectivity=np.concatenate(
+            (
+                np.where(bike, REFLECTIVITY["cyclist"], REFLECTIVITY["vehicle"]),
+                np.full(npd, REFLECTIVITY["pedestrian"]),
+            )
+        ),
     )
-    return boxes, list(tr.ids) + list(pd.ids), ["vehicle"] * nv + ["pedestrian"] * npd
+    kinds = ["cyclist" if b else "vehicle" for b in bike] + ["pedestrian"] * npd
+    return boxes, list(tr.ids) + list(pd.ids), kinds

@@ -18,7 +18,8 @@ Layout (units SI, yaw in radians counter-clockwise from +x; ``yaw_deg`` is accep
     timeout: 60.0                    # s
     traffic: {vehicles: 10, pedestrians: 20, radius: 120, around: {x:, y:},
               crossing_probability: 0.3, speed_cap: 12.0,
-              lane_changes: true}        # random NPCs change lanes (MOBIL) on multi-lane roads
+              lane_changes: true,        # random NPCs change lanes (MOBIL) on multi-lane roads
+              cyclists: 0}               # random cyclists on the driving lanes (default none)
     lights:                          # overrides, each picking one light (signal id or nearest to `at`)
       - {at: {x:, y:}, start: red, elapsed: 0, green: 10, yellow: 3, all_red: 0, hold: false}
     navigation:                      # the ego's GNSS / IMU / speedometer noise (defaults: sensors/navigation.py)
@@ -30,6 +31,7 @@ Layout (units SI, yaw in radians counter-clockwise from +x; ``yaw_deg`` is accep
          trigger: {time: 6}, decel: 7, hold: 3}
       - {id: kid, type: pedestrian, behaviour: cross, hidden_behind: van,
          trigger: {ego_within: 18}, speed: 1.5}
+      - {id: bike, type: cyclist, route_s: 25, speed: 5.0, route: ego}
 
 Vehicles are placed with ``at`` (a pose snapped to the nearest lane of that heading) or ``route_s``
 (that far along the ego's route), plus ``offset`` (m to the left of the lane centre).  Vehicle
@@ -38,7 +40,9 @@ a goal point.  Pedestrian behaviours: walk (on the sidewalk at ``at``) and cross
 behind the ``hidden_behind`` parked vehicle, to ``to`` or straight across the road).  Triggers:
 ``time`` (s) or ``ego_within`` (m of ``point``, default the actor itself, wherever it is).
 Waiting vehicles (``wait: true``, the default for a triggered red_light_runner) stand still until
-their trigger, then set off at ``initial_speed``.
+their trigger, then set off at ``initial_speed``.  Cyclists (``type: cyclist``) are vehicles with a
+bicycle's box (1.8 x 0.6 x 1.7 m by default) and behaviours drive or hard_brake; ``speed`` is their
+desired speed (default 5 m/s); without ``offset`` they ride in the right part of the lane.
 """
 
 from __future__ import annotations
@@ -53,9 +57,12 @@ import yaml
 
 from services.simulator.sensors.navigation import GnssSpec, ImuSpec, NavigationSpec, SpeedometerSpec
 from services.simulator.world.lights import LightOverride
+from services.simulator.world.traffic import CYCLIST_SIZE
 
 SCENARIO_DIR = Path(__file__).resolve().parents[3] / "scenarios"
 VEHICLE_BEHAVIOURS = ("drive", "parked", "red_light_runner", "hard_brake", "cut_in")
+CYCLIST_BEHAVIOURS = ("drive", "hard_brake")
+CYCLIST_SPEED = 5.0  # default desired speed of a scripted cyclist, m/s
 PEDESTRIAN_BEHAVIOURS = ("walk", "cross")
 _NAME = re.compile(r"^[a-z0-9_]+$")
 _MISSING = object()
@@ -114,6 +121,9 @@ class VehicleActor:
     duration: float = 2.5
     door: bool = False
     key: str = ""
+    kind: str = "vehicle"  # or "cyclist"
+    height: float = 1.5
+    keep_right: bool = False  # a cyclist without an explicit offset rides in the right part of the lane
 
 
 @dataclass(frozen=True)
@@ -143,6 +153,7 @@ class TrafficSpec:
     crossing_probability: float = 0.3
     speed_cap: float | None = None
     lane_changes: bool = True  # random NPCs change lanes (MOBIL) where a road has same-direction lanes
+    cyclists: int = 0  # random cyclists on the driving lanes
 
 
 @dataclass(frozen=True)
@@ -346,8 +357,9 @@ def _trigger(r: _Reader | None) -> Trigger | None:
     return Trigger(time=t, ego_within=d, point=point)
 
 
-def _vehicle(r: _Reader, actor_id: str) -> VehicleActor:
-    behaviour = r.value("behaviour", "str", "drive", allowed=VEHICLE_BEHAVIOURS)
+def _vehicle(r: _Reader, actor_id: str, kind: str = "vehicle") -> VehicleActor:
+    bike = kind == "cyclist"
+    behaviour = r.value("behaviour", "str", "drive", allowed=CYCLIST_BEHAVIOURS if bike else VEHICLE_BEHAVIOURS)
     at_r = r.mapping("at")
     at = _pose(at_r)[0] if at_r else None
     route_s = r.value("route_s", "float", None, check=_non_negative)
@@ -373,11 +385,14 @@ def _vehicle(r: _Reader, actor_id: str) -> VehicleActor:
         at=at,
         route_s=route_s,
         offset=r.value("offset", "float", 0.0),
-        speed=r.value("speed", "float", None, check=_non_negative),
+        speed=r.value("speed", "float", CYCLIST_SPEED if bike else None, check=_non_negative),
         initial_speed=r.value("initial_speed", "float", None, check=_non_negative),
         route=route,
-        length=r.value("length", "float", 4.5, check=_positive),
-        width=r.value("width", "float", 1.8, check=_positive),
+        length=r.value("length", "float", CYCLIST_SIZE[0] if bike else 4.5, check=_positive),
+        width=r.value("width", "float", CYCLIST_SIZE[1] if bike else 1.8, check=_positive),
+        height=r.value("height", "float", CYCLIST_SIZE[2] if bike else 1.5, check=_positive),
+        kind=kind,
+        keep_right=bike and not r.has("offset"),
         wait=wait,
         trigger=trigger,
         decel=r.value("decel", "float", 6.0, check=_positive),
@@ -456,6 +471,7 @@ def _traffic(r: _Reader | None) -> TrafficSpec:
         crossing_probability=r.value("crossing_probability", "float", 0.3, check=_probability),
         speed_cap=r.value("speed_cap", "float", None, check=_positive),
         lane_changes=r.value("lane_changes", "bool", True),
+        cyclists=r.value("cyclists", "int", 0, check=lambda v: None if 0 <= v <= 500 else "must be within 0..500"),
     )
     r.finish()
     return spec
@@ -554,9 +570,9 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
         if actor_id in ids:
             raise ctx.error(ar.node_of("id"), path + ".id", f"duplicate actor id {actor_id!r}")
         ids.add(actor_id)
-        kind = ar.value("type", "str", allowed=("vehicle", "pedestrian"))
-        if kind == "vehicle":
-            vehicles.append(_vehicle(ar, actor_id))
+        kind = ar.value("type", "str", allowed=("vehicle", "cyclist", "pedestrian"))
+        if kind in ("vehicle", "cyclist"):
+            vehicles.append(_vehicle(ar, actor_id, kind))
         else:
             pedestrians.append(_pedestrian(ar, actor_id))
     parked = {v.id for v in vehicles if v.behaviour == "parked"}

@@ -58,6 +58,17 @@ following the lateral rate, so the ground-truth pose is the true one throughout;
 still covers the old lane a *ghost* of it stays there, so followers in the old lane keep their
 distance and the changer keeps its distance to the old leader.
 
+Cyclists are a class of vehicles in the same arrays (``cyclist``): a bicycle box (1.8 x 0.6 x
+1.7 m) on the same lane-graph routes, the same IDM leaders, lights, signs and junction rules, and in
+every other vehicle's leader and corridor search like any body, so cars follow them at an IDM gap
+(and may pass them by MOBIL where a road has a second same-direction lane).  What differs is per
+rider: a desired speed of 3.5-6.5 m/s (capped by the lane limit) instead of a factor of the limit,
+bicycle-like IDM parameters (:class:`CyclistRanges`), a place in the right part of the lane (``keep``
+m right of the centre, 0.8-1.2 m, clamped so that the bike stays 0.2 m inside the lane edge, its
+corridor shifted with it), and no lane changes.  Their random draws (parameters, routes, respawns)
+come from a child generator (:func:`cyclist_rng`), so a run without cyclists is bit for bit the run
+it was before cyclists existed, and adding cyclists leaves every car's and pedestrian's draws alone.
+
 Scripted behaviours: ``parked`` (static, optional door zone that widens its box towards the traffic
 side), ``red_light_runner`` (ignores lights, signs, yielding and the ego), ``hard_brake`` (at its
 trigger brakes at ``decel`` to a stop, holds, then drives on), ``cut_in`` (at its trigger changes
@@ -104,6 +115,40 @@ class DriverRanges:
     wander_period: tuple[float, float] = (4.0, 10.0)
 
 
+@dataclass(frozen=True)
+class CyclistRanges:
+    """Uniform ranges of the per-rider parameters of cyclists (random riders; scripted ones take the midpoints).
+
+    Desired speeds as the scenario brief asks (urban riders, about 13-23 km/h); accelerations and
+    decelerations of the order measured for urban cyclists (Twaddle & Grigoropoulos 2016, TRR 2587:
+    mean accelerations below 1.5 m/s^2, comfortable decelerations around 1.5-2.5 m/s^2).
+    """
+
+    speed: tuple[float, float] = (3.5, 6.5)  # desired speed, m/s
+    keep: tuple[float, float] = (0.8, 1.2)  # m right of the lane centre
+    time_gap: tuple[float, float] = (1.0, 1.5)
+    min_gap: tuple[float, float] = (1.0, 2.0)
+    accel: tuple[float, float] = (0.8, 1.5)
+    comfortable_decel: tuple[float, float] = (1.5, 2.5)
+    wander: tuple[float, float] = (0.05, 0.2)
+    wander_period: tuple[float, float] = (3.0, 6.0)
+
+
+CYCLIST_SIZE = (1.8, 0.6, 1.7)  # bicycle with rider: length, width, height, m
+CYCLIST_STREAM = 0xC7C1  # spawn key of the cyclists' child generators
+KEEP_EDGE = 0.2  # m between a cyclist's side and the lane edge, at least
+
+
+def cyclist_rng(rng: np.random.Generator, stream: int) -> np.random.Generator:
+    """A child generator of ``rng``'s seed for the cyclists (``stream`` 0: spawns, 1: riders).
+
+    Built from the seed sequence with a fixed spawn key, so it neither draws from ``rng`` nor
+    advances its spawn counter: runs without cyclists keep every draw they had.
+    """
+    ss = rng.bit_generator.seed_seq
+    return np.random.default_rng(np.random.SeedSequence(ss.entropy, spawn_key=(*ss.spawn_key, CYCLIST_STREAM, stream)))
+
+
 @dataclass
 class VehicleSpec:
     """One vehicle to place: lane position, size, behaviour and its planned lanes after ``lane``."""
@@ -128,6 +173,8 @@ class VehicleSpec:
     door_width: float = 0.9
     route: list[int] = field(default_factory=list)
     random_driver: bool = True
+    cyclist: bool = False  # a bicycle (see module doc); ``d`` is then ignored when ``keep_right``
+    keep_right: bool = True  # cyclists: ride in the right part of the lane (else at ``d``)
 
 
 @dataclass
@@ -166,6 +213,7 @@ class Traffic:
         spawn_pool: np.ndarray | None = None,
         lane_changes: bool = False,
         lane_change: LaneChangeParams | None = None,
+        cyclist_ranges: CyclistRanges | None = None,
     ) -> None:
         self.net = net
         self.spawn_pool = np.nonzero(net.spawnable[net.lane_of_sample])[0] if spawn_pool is None else spawn_pool
@@ -199,17 +247,35 @@ class Traffic:
         self.duration = f("duration")
         self.door = np.array([sp.door for sp in specs], dtype=bool)
         self.door_width = f("door_width")
+        self.cyclist = np.array([sp.cyclist for sp in specs], dtype=bool)
+        # Cyclists draw from their own child generator (module doc), cars from ``rng`` as before.
+        self.crng = cyclist_rng(rng, 1)
+        cr = cyclist_ranges or CyclistRanges()
+        self.cyclist_ranges = cr
         # Driver parameters: random drivers draw theirs in spec order, scripted ones take the midpoints.
         cols = ("speed_factor", "time_gap", "min_gap", "accel", "comfortable_decel", "wander", "wander_period")
+        bike_cols = ("speed", "time_gap", "min_gap", "accel", "comfortable_decel", "wander", "wander_period", "keep")
         params = np.zeros((n, len(cols)))
+        self.bike_speed = np.full(n, INF)  # desired speed of a cyclist, m/s (inf: a car)
+        self.keep = np.full(n, np.nan)  # m right of the lane centre of a cyclist keeping right (nan: use d)
         for i, sp in enumerate(specs):
+            if sp.cyclist:
+                g = self.crng
+                row = [g.uniform(*getattr(cr, c)) if sp.random_driver else 0.5 * sum(getattr(cr, c)) for c in bike_cols]
+                self.bike_speed[i] = row[0]
+                params[i] = [1.0, *row[1:7]]
+                if sp.keep_right:
+                    self.keep[i] = row[7]
+                continue
             for c, name in enumerate(cols):
                 lo, hi = getattr(ranges, name)
                 params[i, c] = rng.uniform(lo, hi) if sp.random_driver else 0.5 * (lo + hi)
         self.factor, self.T, self.s0, self.amax, self.bcomf, amp, period = params.T
         self.wander_amp = np.where(self.parked, 0.0, amp)
         self.wander_w = 2.0 * np.pi / period
-        self.wander_phase = np.array([rng.uniform(0, 2 * np.pi) if sp.random_driver else 0.0 for sp in specs])
+        self.wander_phase = np.array(
+            [(self.crng if sp.cyclist else rng).uniform(0, 2 * np.pi) if sp.random_driver else 0.0 for sp in specs]
+        )
         # Script state.
         self.braking = np.zeros(n, dtype=bool)
         self.brake_release = np.full(n, INF)
@@ -222,11 +288,20 @@ class Traffic:
         self.lcp = lcp
         random_driver = np.array([sp.random_driver for sp in specs], dtype=bool)
         self.lc_enabled = bool(lane_changes) & random_driver & (self.behaviour == NORMAL) & np.isnan(self.fixed_speed)
+        self.lc_enabled &= ~self.cyclist
         sub = np.random.default_rng(rng.bit_generator.seed_seq.spawn(1)[0])
-        self.politeness = sub.uniform(*lcp.politeness, n)
-        self.lc_threshold = sub.uniform(*lcp.threshold, n)
-        self.duration = np.where(random_driver, sub.uniform(*lcp.duration, n), self.duration)
-        self.lc_ready = sub.uniform(0.0, lcp.cooldown, n)
+        cars = ~self.cyclist
+        n_cars = int(cars.sum())
+
+        def per_car(lo: float, hi: float) -> np.ndarray:
+            out = np.zeros(n)
+            out[cars] = sub.uniform(lo, hi, n_cars)
+            return out
+
+        self.politeness = per_car(*lcp.politeness)
+        self.lc_threshold = per_car(*lcp.threshold)
+        self.duration = np.where(random_driver & cars, per_car(*lcp.duration), self.duration)
+        self.lc_ready = per_car(0.0, lcp.cooldown)
         self.lc_from = np.full(n, -1, dtype=np.int64)
         self.lc_s_off = np.zeros(n)
         self.lc_shift = np.zeros(n)
@@ -269,7 +344,8 @@ class Traffic:
         choices = self.net.good_successors[last]
         if not choices:
             return -1
-        return choices[int(self.rng.integers(len(choices)))] if len(choices) > 1 else choices[0]
+        rng = self.crng if self.cyclist[i] else self.rng
+        return choices[int(rng.integers(len(choices)))] if len(choices) > 1 else choices[0]
 
     def _fill_route(self, i: int) -> None:
         """Rebuild row i of the route table from its current lane."""
@@ -520,7 +596,9 @@ class Traffic:
         obs_gap, obs_v = self._corridor(ego, ped_x, ped_y)
 
         # 6. IDM with the most restrictive leader.
-        desired = np.where(np.isnan(self.fixed_speed), self.p_limit[lane] * self.factor, self.fixed_speed)
+        desired = np.where(
+            np.isnan(self.fixed_speed), np.minimum(self.p_limit[lane] * self.factor, self.bike_speed), self.fixed_speed
+        )
         desired = np.minimum(desired, self.speed_cap)
         target = np.minimum(desired[:, None], self.p_turn_speed[R])
         ahead = np.maximum(RO - s[:, None], 0.0)
@@ -769,9 +847,10 @@ class Traffic:
         ex, ey = (ego.x, ego.y) if ego is not None else (math.inf, math.inf)
         others = np.ones(self.n, dtype=bool)
         others[i] = False
+        rng = self.crng if self.cyclist[i] else self.rng
         spot = pick_spawn(
             self.net,
-            self.rng,
+            rng,
             self.spawn_pool,
             self.x[others],
             self.y[others],
@@ -785,7 +864,7 @@ class Traffic:
         )
         if spot is None:
             pool = np.nonzero(self.net.spawnable[self.net.lane_of_sample])[0]
-            spot = pick_spawn(self.net, self.rng, pool, self.x[others], self.y[others], ex, ey, min_ego=60.0)
+            spot = pick_spawn(self.net, rng, pool, self.x[others], self.y[others], ex, ey, min_ego=60.0)
         if spot is None:
             self.s[i] = self.net.length[self.lane[i]]
             self.v[i] = 0.0
@@ -794,7 +873,7 @@ class Traffic:
         self.respawns += 1
         self.ids[i] = f"{self.ids[i].split('#')[0]}#{self._serial}"
         self.lane[i], self.s[i] = spot
-        self.v[i] = 0.5 * min(self.net.speed_limit[spot[0]] * self.factor[i], self.speed_cap)
+        self.v[i] = 0.5 * min(self.net.speed_limit[spot[0]] * self.factor[i], self.bike_speed[i], self.speed_cap)
         self.committed_lane[i] = -1
         self.stop_done_lane[i] = -1
         self.lc_t0[i], self.lc_d0[i], self.lc_from[i] = -INF, 0.0, -1
@@ -817,6 +896,9 @@ class Traffic:
         local = u - self.RO[rows, k]
         px, py, ph, _ = net.lookup(lanes.ravel(), local.ravel())
         px, py, ph = px.reshape(n, M), py.reshape(n, M), ph.reshape(n, M)
+        if self.cyclist.any():  # a cyclist's path runs at its offset in the right part of the lane
+            dc = np.where(self.cyclist, self.d, 0.0)[:, None]
+            px, py = px - np.sin(ph) * dc, py + np.cos(ph) * dc
         # Obstacle circles: ego (3), NPCs (2 each, at the ends of the body), pedestrians (1 each).
         ce = math.cos(ego.yaw), math.sin(ego.yaw)
         off_e = np.array([-0.5 * ego.length + 0.5 * ego.width, 0.0, 0.5 * ego.length - 0.5 * ego.width])
@@ -880,8 +962,14 @@ class Traffic:
         """Box-centre poses from (lane, s, d)."""
         if self.n == 0:
             return
-        x, y, h, _ = self.net.lookup(self.lane, self.s)
-        d = self.d_static + self.wander_amp * np.sin(self.wander_w * t + self.wander_phase)
+        x, y, h, w = self.net.lookup(self.lane, self.s)
+        base = self.d_static
+        keep = np.isfinite(self.keep)
+        if keep.any():
+            # Cyclists keeping right: `keep` m right of the centre, but KEEP_EDGE inside the lane edge.
+            room = np.maximum(0.5 * w - 0.5 * self.width - KEEP_EDGE - self.wander_amp, 0.0)
+            base = np.where(keep, -np.minimum(np.where(keep, self.keep, 0.0), room), base)
+        d = base + self.wander_amp * np.sin(self.wander_w * t + self.wander_phase)
         lc = np.isfinite(self.lc_t0)
         yaw = h
         self._lc_left = np.zeros(self.n)

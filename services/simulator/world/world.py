@@ -8,7 +8,10 @@ No middleware here: the service wraps it.
 Determinism: one ``numpy.random.Generator`` seeded with the scenario seed, drawn in a fixed order
 (light offsets, NPC spawns, NPC driver parameters and routes, pedestrian spawns; then during the run,
 route choices in vehicle order and pedestrian choices in pedestrian order), and no wall-clock or
-hash-order dependence, so the same scenario and seed give bit-identical ground truth.
+hash-order dependence, so the same scenario and seed give bit-identical ground truth.  Cyclists
+(``traffic.cyclists`` random ones, ``type: cyclist`` actors) draw their spawns, parameters and routes
+from child generators of the same seed (:func:`~services.simulator.world.traffic.cyclist_rng`), so
+a scenario without cyclists runs exactly as it did before they existed.
 
 Every tick, in order: the scripted triggers are checked against the ego at the tick's start; the
 NPCs and pedestrians move (seeing the ego and the lights as they were at the tick's start); the ego's
@@ -33,9 +36,11 @@ from services.simulator.world.scenario import PedestrianActor, Scenario, Trigger
 from services.simulator.world.traffic import (
     BEHAVIOURS,
     CUT_IN,
+    CYCLIST_SIZE,
     EgoView,
     Traffic,
     VehicleSpec,
+    cyclist_rng,
     pick_spawn,
     spawn_samples,
 )
@@ -194,6 +199,7 @@ class World:
                     d=d,
                     length=actor.length,
                     width=actor.width,
+                    height=actor.height,
                     behaviour=behaviour,
                     speed=actor.speed,
                     waiting=actor.wait,
@@ -205,6 +211,8 @@ class World:
                     door=actor.door,
                     route=route,
                     random_driver=False,
+                    cyclist=actor.kind == "cyclist",
+                    keep_right=actor.keep_right,
                 )
             )
         traffic = sc.traffic
@@ -245,12 +253,51 @@ class World:
             room = max(float(net.length[lane]) - s - 5.0, 0.0)
             v = min(float(rng.uniform(0.3, 0.7)) * limit, math.sqrt(2.0 * 2.0 * room))
             specs.append(VehicleSpec(id=f"npc-{k}", lane=lane, s=s, v=v))
+        if traffic.cyclists:
+            self._spawn_cyclists(specs, pool, xs, ys, lanes, ss)
         self.traffic = Traffic(
             net, rng, specs, speed_cap=traffic.speed_cap, spawn_pool=pool, lane_changes=traffic.lane_changes
         )
         for i, actor in enumerate(sc.vehicles):
             if actor.trigger is not None:
                 self._triggers.append(("vehicle", i, actor.trigger))
+
+    def _spawn_cyclists(self, specs: list[VehicleSpec], pool, xs: list, ys: list, lanes: list, ss: list) -> None:
+        """Append ``traffic.cyclists`` random cyclists to ``specs`` (spawns from the cyclists' own generator)."""
+        net, traffic = self.net, self.scenario.traffic
+        rng = cyclist_rng(self.rng, 0)
+        ex, ey = self.ego.centre
+        length, width, height = CYCLIST_SIZE
+        for k in range(traffic.cyclists):
+            spot = pick_spawn(
+                net,
+                rng,
+                pool,
+                np.array(xs),
+                np.array(ys),
+                ex,
+                ey,
+                other_lane=np.array(lanes, dtype=np.int64),
+                other_s=np.array(ss),
+                min_ego=20.0,
+                spacing=10.0,
+                clearance=4.0,
+            )
+            if spot is None:
+                continue
+            lane, s = spot
+            x, y, _, _ = net.pose(lane, s)
+            xs.append(x)
+            ys.append(y)
+            lanes.append(lane)
+            ss.append(s)
+            room = max(float(net.length[lane]) - s - 5.0, 0.0)
+            v = min(float(rng.uniform(2.0, 4.0)), math.sqrt(2.0 * 1.5 * room))
+            specs.append(
+                VehicleSpec(
+                    id=f"bike-{k}", lane=lane, s=s, v=v, length=length, width=width, height=height, cyclist=True
+                )
+            )
 
     def _keep_clear(self, pool: np.ndarray, specs: list[VehicleSpec]) -> np.ndarray:
         """Drop spawn samples on the first ``CLEAR_AHEAD`` m of the ego's route and near scripted vehicles.
@@ -494,7 +541,7 @@ class World:
         out = [
             Actor(
                 id=tr.ids[i],
-                kind="vehicle",
+                kind="cyclist" if tr.cyclist[i] else "vehicle",
                 x=float(tr.x[i]),
                 y=float(tr.y[i]),
                 yaw=float(tr.yaw[i]),
