@@ -18,6 +18,9 @@ Gives each detected object the paper's moving-obstacle state S_mo = [x, y, psi, 
   confirmed after `confirm_hits` hits and deleted after `tentative_misses` misses before that; a
   confirmed track coasts (predicted only) for up to `max_misses` sweeps and is then deleted. Ids are
   stable and never reused.
+* **Cyclists seen end-on**: a bicycle from behind or ahead has a pedestrian's footprint, so the detector
+  calls it a pedestrian; a confirmed pedestrian track faster than `cyclist_speed` (3 m/s; people walk
+  below 2 m/s) becomes a cyclist for good, output at least `cyclist_length` long.
 * **Output**: confirmed tracks (coasting included) with psi = atan2(vy, vx) and v = |(vx, vy)| when the
   object moves (v >= `moving_speed`), else the smoothed box heading; a = the acceleration along psi;
   the 5x5 covariance of [x, y, psi, v, a] is J P J^T with J the Jacobian of that map (first order).
@@ -67,6 +70,8 @@ class TrackerConfig:
     moving_speed: float = 0.7  # m/s: below, psi comes from the box
     size_smoothing: float = 0.3  # EMA weight of a new box size
     max_dt: float = 1.0  # s: a longer gap resets the tracker
+    cyclist_speed: float = 3.0  # m/s: a confirmed "pedestrian" track this fast is a cyclist (seen end-on)
+    cyclist_length: float = 1.6  # m: the least length output for a cyclist (its wheelbase, hidden end-on)
 
     def validate(self) -> None:
         if self.confirm_hits < 1 or self.tentative_misses < 1 or self.max_misses < 0:
@@ -198,6 +203,9 @@ class Tracker:
         t.misses = 0
         if t.hits >= self.config.confirm_hits:
             t.confirmed = True
+            # End-on a bicycle has a pedestrian's footprint; its speed tells them apart (people walk < 2 m/s).
+            if t.kind == "pedestrian" and math.hypot(t.kf.x[2], t.kf.x[3]) >= self.config.cyclist_speed:
+                t.kind = "cyclist"
         w = self.config.size_smoothing
         t.length += w * (d.length - t.length)
         t.width += w * (d.width - t.width)
@@ -277,7 +285,7 @@ class Tracker:
             v=float(v),
             a=float(a),
             z=float(t.z),
-            length=float(t.length),
+            length=float(max(t.length, self.config.cyclist_length) if t.kind == "cyclist" else t.length),
             width=float(t.width),
             height=float(t.height),
             covariance=[float(c) for c in cov.ravel()],

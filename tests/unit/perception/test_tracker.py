@@ -118,3 +118,15 @@ def test_a_time_jump_resets_and_low_confidence_is_not_born():
     assert tr.tracks
     tr.update([det(10.0, 0.0, conf=0.1)], (0.0, 0.0, 0.0), 0.05)  # back in time
     assert tr.tracks == []
+
+
+@pytest.mark.parametrize(("speed", "kind"), [(5.0, "cyclist"), (1.4, "pedestrian")])
+def test_a_pedestrian_sized_track_faster_than_people_walk_is_a_cyclist(speed, kind):
+    """End-on, a bicycle is detected with a pedestrian's footprint; its speed decides."""
+    tr = Tracker()
+    for k in range(20):
+        t = k * DT
+        out = tr.update([det(10.0 + speed * t, 2.0, kind="pedestrian", L=0.6, W=0.6)], (0.0, 0.0, 0.0), t)
+    [o] = out
+    assert o.kind == kind and o.v == pytest.approx(speed, abs=0.3)
+    assert o.length == pytest.approx(1.6 if kind == "cyclist" else 0.6, abs=0.05)
