@@ -8,7 +8,8 @@ the ego (which the caller has already replaced by the localization estimate, whe
 * **actors** from :class:`~schemas.perception.TrackedObjects` (confirmed and coasting tracks), moved from
   the sweep's stamp to the frame's stamp at constant velocity and acceleration along the heading (a
   sweep is up to one LiDAR period, 0.1 s, plus the processing latency older than the frame);
-  class `unknown` becomes `static` when slower than `STILL_SPEED`, else `vehicle`;
+  class `unknown` becomes `static` when slower than `STILL_SPEED`, else `vehicle`; a vehicle slower than
+  `STANDING_SPEED` stands (its filtered speed is noise);
 * **traffic lights** from :class:`~schemas.camera.LightObservations`: only the lights the camera saw
   guarding the ego's lane at the next junction (nothing else is known), each with its stop line and the
   connector lane it guards, so the pipeline stops there exactly as it does for a true light. A light the
@@ -31,6 +32,9 @@ from schemas.perception import TrackedObjects
 from schemas.session import Actor, GroundTruth, TrafficLight
 
 STILL_SPEED = 0.5  # m/s: an `unknown` object slower than this is a static obstacle
+STANDING_SPEED = 0.5
+"""m/s: a tracked vehicle slower than this stands (v = a = 0). The filter's speed of a parked car jitters
+between 0.03 and 0.3 m/s (measured on static_obstacle); the pipeline's parked-car rule needs it at rest."""
 LIGHT_STATES = {"red": "red", "yellow": "yellow", "green": "green", "off": "off", "unknown": "yellow"}
 """Observed light class -> the TrafficLight state the pipeline acts on (unknown: stop if comfortable)."""
 
@@ -47,6 +51,8 @@ def actors_from_tracks(tracks: TrackedObjects, stamp: float) -> list[Actor]:
         kind = t.kind
         if kind == "unknown":
             kind = "static" if t.v < STILL_SPEED else "vehicle"
+        if kind == "vehicle" and t.v < STANDING_SPEED:
+            v1, ds = 0.0, 0.0
         out.append(
             Actor(
                 id=t.id,
@@ -55,7 +61,7 @@ def actors_from_tracks(tracks: TrackedObjects, stamp: float) -> list[Actor]:
                 y=t.y + ds * math.sin(t.yaw),
                 yaw=t.yaw,
                 v=v1,
-                a=t.a if v1 > 0.0 else 0.0,
+                a=t.a if v1 > 0.0 else 0.0,  # a standing (or braked-to-rest) object does not accelerate
                 length=t.length,
                 width=t.width,
                 height=t.height,

@@ -137,3 +137,11 @@ def test_feed_waits_for_the_outputs_of_a_due_sweep_in_lockstep():
     # nothing comes: the wait ends after wait_s and the newest tracks are used (counted)
     assert [a.id for a in feed.frame(_frame(1.2), wait_s=0.2).actors] == ["c"]
     assert feed.counts["waited_out"] == 1
+
+
+def test_a_slow_tracked_vehicle_stands_but_a_slow_pedestrian_still_walks():
+    car = _track("trk-c", x=0.0, y=0.0, v=0.25, a=0.3)  # a parked car's filtered speed jitters like this
+    walker = _track("trk-p", "pedestrian", x=0.0, y=0.0, v=0.25, length=0.6, width=0.6)
+    actors = {a.id: a for a in actors_from_tracks(_tracks(0.0, car, walker), stamp=0.1)}
+    assert (actors["trk-c"].v, actors["trk-c"].a, actors["trk-c"].x) == (0.0, 0.0, 0.0)
+    assert actors["trk-p"].v == pytest.approx(0.25) and actors["trk-p"].x == pytest.approx(0.025)
