@@ -27,9 +27,18 @@ def test_demo_runs_the_compose_services_and_a_recorded_scenario(tmp_path: Path):
     text = out.stdout
     # the runner started every compose service in dependency order, each once the one before was healthy
     started = re.findall(r"^up\s+\| started (\S+) \(pid \d+\)", text, re.M)
-    assert started == ["router", "planner", "recorder", "simulator", "prediction", "localization", "pipeline"], started
+    assert started == [
+        "router",
+        "planner",
+        "recorder",
+        "simulator",
+        "prediction",
+        "localization",
+        "perception",
+        "pipeline",
+    ], started
     assert started.index("simulator") > max(started.index("planner"), started.index("recorder"))
-    assert started.index("pipeline") > started.index("localization") > started.index("simulator")
+    assert started.index("pipeline") > started.index("perception") > started.index("simulator")
     for name in started:
         assert re.search(rf"^up\s+\| {name} healthy after", text, re.M), name
     # the example queries against the same planner
@@ -49,6 +58,9 @@ def test_demo_runs_the_compose_services_and_a_recorded_scenario(tmp_path: Path):
     topics = {summary.channels[c].topic.split("/", 3)[-1]: n for c, n in counts.items()}
     assert topics.get("agent/trajectory", 0) > 100 and topics.get("ground_truth", 0) > 100, topics
     assert topics.get("predictions", 0) > 0, "the prediction service ran in the loop"
+    # the agent saw the world through the sensors: LiDAR tracks and the camera's light states
+    assert topics.get("sensors/lidar", 0) > 50 and topics.get("sensors/camera", 0) > 50, topics
+    assert topics.get("perception/tracks", 0) > 50 and topics.get("perception/lights", 0) > 50, topics
     cmds = re.search(r"agent commands: (\d+): (\d+) from the planner", text)
     assert cmds and int(cmds[1]) == topics["ground_truth"], "one agent command per frame"
     # safe stops while localization converges at the start are by design; for want of a plan they are not

@@ -67,8 +67,8 @@ def test_export_writes_foxglove_schemas_with_one_message_per_source_frame(record
         schema_of = {c.topic: summary.schemas[c.schema_id].name for c in channels.values()}
         counts = {channels[cid].topic: n for cid, n in summary.statistics.channel_message_counts.items()}
         assert all(c.message_encoding == "protobuf" for c in channels.values())
-        actors = [m.data for _, _, m in reader.itermessages_of_type(topics=["/actors"])]
-        candidates = [m.data for _, _, m in reader.itermessages_of_type(topics=["/planner/candidates"])]
+        actors = [m.data for _, _, m in reader.iter_messages(topics=["/actors"])]
+        candidates = [m.data for _, _, m in reader.iter_messages(topics=["/planner/candidates"])]
     scene_topics = ["/map", "/route", "/actors", "/traffic_lights", "/predictions", "/reference_path"]
     scene_topics += ["/planner/candidates", "/planner/trajectory"]
     assert schema_of == {**dict.fromkeys(scene_topics, "foxglove.SceneUpdate"), "/tf": "foxglove.FrameTransforms"}
