@@ -199,7 +199,16 @@ def test_invalid_files_fail_clearly(snippet, message):
 def test_the_project_compose_file_plans_every_service():
     env = {"PAAS_SESSION": "t1", "PAAS_OUT": "/tmp/paas-out"}
     plan = rc.plan(rc.load(REPO / "compose.yaml", env), free_port=ports())
-    assert plan.services() == ["router", "planner", "recorder", "simulator", "prediction", "localization", "pipeline"]
+    assert plan.services() == [
+        "router",
+        "planner",
+        "recorder",
+        "simulator",
+        "prediction",
+        "localization",
+        "perception",
+        "pipeline",
+    ]
     sim = plan.of("simulator")[0]
     assert sim.option("--session") == "t1"
     assert sim.option("--results") == "/tmp/paas-out/t1.results.json"
