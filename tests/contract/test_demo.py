@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
+from tests.support.deployment import COMPOSE_START_ORDER
 from tests.support.processes import REPO, child_env, paas_command
 
 
@@ -27,16 +28,7 @@ def test_demo_runs_the_compose_services_and_a_recorded_scenario(tmp_path: Path):
     text = out.stdout
     # the runner started every compose service in dependency order, each once the one before was healthy
     started = re.findall(r"^up\s+\| started (\S+) \(pid \d+\)", text, re.M)
-    assert started == [
-        "router",
-        "planner",
-        "recorder",
-        "simulator",
-        "prediction",
-        "localization",
-        "perception",
-        "pipeline",
-    ], started
+    assert started == COMPOSE_START_ORDER, started
     assert started.index("simulator") > max(started.index("planner"), started.index("recorder"))
     assert started.index("pipeline") > started.index("perception") > started.index("simulator")
     for name in started:

@@ -11,6 +11,7 @@ import yaml
 
 from paas import cli
 from paas.runner import compose as rc
+from tests.support.deployment import COMPOSE_START_ORDER
 
 REPO = Path(__file__).resolve().parents[2]
 COMPOSE = REPO / "compose.yaml"
@@ -80,16 +81,7 @@ def test_start_order_follows_healthy_dependencies(services):
         for dep, spec in (svc.get("depends_on") or {}).items():
             assert spec == {"condition": "service_healthy"}, (name, dep)
     deps = {n: list(s.get("depends_on") or {}) for n, s in services.items()}
-    assert rc.start_order(deps) == [
-        "router",
-        "planner",
-        "recorder",
-        "simulator",
-        "prediction",
-        "localization",
-        "perception",
-        "pipeline",
-    ]
+    assert rc.start_order(deps) == COMPOSE_START_ORDER
     # the recorder is up before the first tick, the pipeline (which starts the clock) last
     assert {"planner", "recorder"} <= set(deps["simulator"])
     assert {"planner", "prediction", "localization", "perception"} <= set(deps["pipeline"])

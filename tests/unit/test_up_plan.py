@@ -9,6 +9,7 @@ import pytest
 import yaml
 
 from paas.runner import compose as rc
+from tests.support.deployment import COMPOSE_START_ORDER
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -199,16 +200,7 @@ def test_invalid_files_fail_clearly(snippet, message):
 def test_the_project_compose_file_plans_every_service():
     env = {"PAAS_SESSION": "t1", "PAAS_OUT": "/tmp/paas-out"}
     plan = rc.plan(rc.load(REPO / "compose.yaml", env), free_port=ports())
-    assert plan.services() == [
-        "router",
-        "planner",
-        "recorder",
-        "simulator",
-        "prediction",
-        "localization",
-        "perception",
-        "pipeline",
-    ]
+    assert plan.services() == COMPOSE_START_ORDER
     sim = plan.of("simulator")[0]
     assert sim.option("--session") == "t1"
     assert sim.option("--results") == "/tmp/paas-out/t1.results.json"

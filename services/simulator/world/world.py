@@ -219,33 +219,15 @@ class World:
         cx, cy = self._spawn_centres()
         pool = spawn_samples(net, cx, cy, traffic.radius, "vehicle")
         pool = self._keep_clear(pool, specs)
-        ex, ey = self.ego.centre
         xs = [net.pose(sp.lane, sp.s)[0] for sp in specs]
         ys = [net.pose(sp.lane, sp.s)[1] for sp in specs]
         lanes = [sp.lane for sp in specs]
         ss = [sp.s for sp in specs]
         for k in range(traffic.vehicles):
-            spot = pick_spawn(
-                net,
-                rng,
-                pool,
-                np.array(xs),
-                np.array(ys),
-                ex,
-                ey,
-                other_lane=np.array(lanes, dtype=np.int64),
-                other_s=np.array(ss),
-                min_ego=20.0,
-                spacing=14.0,
-            )
+            spot = self._take_spawn(rng, pool, xs, ys, lanes, ss, spacing=14.0)
             if spot is None:
                 continue
             lane, s = spot
-            x, y, _, _ = net.pose(lane, s)
-            xs.append(x)
-            ys.append(y)
-            lanes.append(lane)
-            ss.append(s)
             limit = float(net.speed_limit[lane])
             if traffic.speed_cap is not None:
                 limit = min(limit, traffic.speed_cap)
@@ -266,31 +248,12 @@ class World:
         """Append ``traffic.cyclists`` random cyclists to ``specs`` (spawns from the cyclists' own generator)."""
         net, traffic = self.net, self.scenario.traffic
         rng = cyclist_rng(self.rng, 0)
-        ex, ey = self.ego.centre
         length, width, height = CYCLIST_SIZE
         for k in range(traffic.cyclists):
-            spot = pick_spawn(
-                net,
-                rng,
-                pool,
-                np.array(xs),
-                np.array(ys),
-                ex,
-                ey,
-                other_lane=np.array(lanes, dtype=np.int64),
-                other_s=np.array(ss),
-                min_ego=20.0,
-                spacing=10.0,
-                clearance=4.0,
-            )
+            spot = self._take_spawn(rng, pool, xs, ys, lanes, ss, spacing=10.0, clearance=4.0)
             if spot is None:
                 continue
             lane, s = spot
-            x, y, _, _ = net.pose(lane, s)
-            xs.append(x)
-            ys.append(y)
-            lanes.append(lane)
-            ss.append(s)
             room = max(float(net.length[lane]) - s - 5.0, 0.0)
             v = min(float(rng.uniform(2.0, 4.0)), math.sqrt(2.0 * 1.5 * room))
             specs.append(
@@ -298,6 +261,35 @@ class World:
                     id=f"bike-{k}", lane=lane, s=s, v=v, length=length, width=width, height=height, cyclist=True
                 )
             )
+
+    def _take_spawn(
+        self, rng, pool, xs: list, ys: list, lanes: list, ss: list, *, spacing: float, **extra
+    ) -> tuple[int, float] | None:
+        """Draw one random spawn ``(lane, s)`` clear of the ego and of every spawn taken so far, and record it as taken."""
+        net = self.net
+        ex, ey = self.ego.centre
+        spot = pick_spawn(
+            net,
+            rng,
+            pool,
+            np.array(xs),
+            np.array(ys),
+            ex,
+            ey,
+            other_lane=np.array(lanes, dtype=np.int64),
+            other_s=np.array(ss),
+            min_ego=20.0,
+            spacing=spacing,
+            **extra,
+        )
+        if spot is not None:
+            lane, s = spot
+            x, y, _, _ = net.pose(lane, s)
+            xs.append(x)
+            ys.append(y)
+            lanes.append(lane)
+            ss.append(s)
+        return spot
 
     def _keep_clear(self, pool: np.ndarray, specs: list[VehicleSpec]) -> np.ndarray:
         """Drop spawn samples on the first ``CLEAR_AHEAD`` m of the ego's route and near scripted vehicles.

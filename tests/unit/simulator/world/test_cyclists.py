@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from services.simulator.world.lane_change import idm
-from services.simulator.world.lights import LightController
 from services.simulator.world.network import network_for
 from services.simulator.world.scenario import ScenarioError, TrafficSpec, VehicleActor, load_scenario, parse_scenario
 from services.simulator.world.traffic import (
@@ -23,6 +22,7 @@ from services.simulator.world.traffic import (
     Traffic,
     VehicleSpec,
 )
+from tests.support.traffic import drive_traffic
 
 DT = 0.05
 FAR_EGO = EgoView(x=1e6, y=1e6, yaw=0.0, v=0.0)
@@ -44,14 +44,7 @@ def _bike(id_="bike", s=20.0, v=3.0, **kw) -> VehicleSpec:
 
 
 def _run(tr, net, seconds, each=None):
-    lights = LightController(net, np.random.default_rng(0))
-    t = 0.0
-    for _ in range(round(seconds / DT)):
-        tr.step(t, DT, FAR_EGO, lights, NO_PEDS, NO_PEDS)
-        t = round(t + DT, 9)
-        if each is not None:
-            each(t)
-    return t
+    return drive_traffic(tr, net, seconds, each, dt=DT)
 
 
 @pytest.fixture(scope="module")

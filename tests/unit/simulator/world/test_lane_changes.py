@@ -10,9 +10,9 @@ import pytest
 from paas.maps import LaneKey, RoadMap, parse_xodr
 from services.simulator.world.geometry import overlapping_pairs
 from services.simulator.world.lane_change import LaneChangeParams, idm, mobil, neighbours
-from services.simulator.world.lights import LightController
 from services.simulator.world.network import network_for
 from services.simulator.world.traffic import DriverRanges, EgoView, Traffic, VehicleSpec
+from tests.support.traffic import drive_traffic
 
 DT = 0.05
 FAR_EGO = EgoView(x=1e6, y=1e6, yaw=0.0, v=0.0)
@@ -61,15 +61,8 @@ def _traffic(net, specs, seed=0, **kw):
     return Traffic(net, np.random.default_rng(seed), specs, ranges=FIXED, lane_changes=True, lane_change=LCP, **kw)
 
 
-def _run(tr, net, seconds, log=None):
-    lights = LightController(net, np.random.default_rng(0))
-    t = 0.0
-    for _ in range(round(seconds / DT)):
-        tr.step(t, DT, FAR_EGO, lights, NO_PEDS, NO_PEDS)
-        t = round(t + DT, 9)
-        if log is not None:
-            log(t)
-    return t
+def _run(tr, net, seconds, each=None):
+    return drive_traffic(tr, net, seconds, each, dt=DT)
 
 
 def test_idm_equation_by_hand():
