@@ -201,6 +201,14 @@ class PlanStats(Struct, kw_only=True):
         list[str], M(description="ids of vehicles behind in the ego's lane, left to keep their gap")
     ] = []
     active_stop: Annotated[float | None, M(description="distance from the front bumper to the active stop, m")] = None
+    start_overlaps: Annotated[
+        dict[str, int],
+        M(
+            description="obstacles already inside the ego's clearance envelope at t = 0 (capsules of the disks plus "
+            "margin overlap), id -> candidates whose contact with them was tolerated: unbroken since t = 0 and never "
+            "deeper than at t = 0; a new or deeper contact is a collision"
+        ),
+    ] = {}
 
 
 class CandidateInfo(Struct, kw_only=True):

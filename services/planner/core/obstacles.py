@@ -66,8 +66,14 @@ def _resample(t_grid: np.ndarray, dt: float, xs, ys, yaws, v_fallback: float):
     return x, y, yaw
 
 
-def build_tracks(obstacles: list[Obstacle], t_grid: np.ndarray, *, p_min: float, disks: int) -> Tracks:
-    """Resample every obstacle's hypotheses (or its constant-velocity motion) onto t_grid."""
+def build_tracks(
+    obstacles: list[Obstacle], t_grid: np.ndarray, *, p_min: float, disks: int, cyclist_margin: float = 0.0
+) -> Tracks:
+    """Resample every obstacle's hypotheses (or its constant-velocity motion) onto t_grid.
+
+    The disks of a cyclist are fitted to its box widened by `cyclist_margin` (m) on each side (a lateral
+    safety margin, params.py); `width` keeps the true box for the corridor and gap rules.
+    """
     K = t_grid.size
     xs, ys, yaws, owner, prob, lens, wids, kinds = [], [], [], [], [], [], [], []
     cv_rows, cv = [], []
@@ -123,9 +129,10 @@ def build_tracks(obstacles: list[Obstacle], t_grid: np.ndarray, *, p_min: float,
     n_disks = np.where(kinds_a == "pedestrian", 1, disks)
     offsets = np.full((M, int(n_disks.max())), np.nan)
     radius = np.empty(M)
+    disk_wids = np.where(kinds_a == "cyclist", wids_a + 2.0 * cyclist_margin, wids_a) if cyclist_margin else wids_a
     for k in np.unique(n_disks):
         sel = n_disks == k
-        off, r = disk_model(lens_a[sel], wids_a[sel], int(k), pedestrian=(k == 1))
+        off, r = disk_model(lens_a[sel], disk_wids[sel], int(k), pedestrian=(k == 1))
         offsets[sel, : int(k)] = off
         radius[sel] = r
     bound = np.nanmax(np.abs(offsets), axis=1) + radius

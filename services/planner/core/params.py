@@ -107,6 +107,12 @@ class PlannerParams:
     k_risk: float = 50.0  # cost per unit probability of overlapping an unlikely hypothesis
     disks: int = 3  # ego/vehicle disk model: 3 or 5
     collision_margin: float = 0.2  # extra clearance added to every disk radius (m)
+    # Lateral clearance to cyclists (m): a cyclist's box is widened by this on each side before its disks are
+    # fitted (obstacles.py). Passing a 1.8 x 0.7 m bicycle, the 4.5 x 1.8 m ego then keeps a side gap of at least
+    # 1.26 m instead of 0.58 m (R_ego + R_cyc + collision_margin - half widths, disk centres abreast); traffic
+    # codes ask 1.5 m when passing cyclists in town (German StVO 5(4)). Not in the paper (extension).
+    cyclist_margin: float = 0.75
+    start_overlap_tolerance: float = 1e-3  # a contact present at t = 0 may deepen by this much (round-off) (m)
     ignore_followers: bool = True  # vehicles behind in the ego's lane keep their own gap (see planner)
     corridor_margin: float = 0.3  # lateral margin for "in the same corridor" tests (m)
     stop_ignore_distance: float = 3.0  # stops farther than this off the path are ignored (m)

@@ -5,7 +5,8 @@ One call of `Planner.plan`:
   2. obstacle hypotheses on the time grid; stop points, lead and merge gap projected on the path;
   3. the lattice: every active mode's longitudinal profiles x lateral offsets (lattice.py);
   4. all candidates x time steps at once: Frenet -> Cartesian, kinematic limits, road bounds,
-     stop points, lead gap (constraints), 3-disk space-time collision (collision.py), costs;
+     stop points, lead gap (constraints), 3-disk space-time collision (collision.py; contact with an
+     obstacle already inside the ego's envelope at t = 0 is kept while it gets no closer, start_overlap.py), costs;
   5. the lowest total cost among feasible, collision-free candidates, else a stopping fallback.
 """
 
@@ -17,7 +18,7 @@ import time
 import numpy as np
 
 from schemas.planner import CandidateInfo, PlanReply, PlanRequest, PlanStats, Trajectory
-from services.planner.core import lattice
+from services.planner.core import lattice, start_overlap
 from services.planner.core import polynomials as poly
 from services.planner.core.candidates import Candidates, combine
 from services.planner.core.collision import check as collision_check
@@ -117,7 +118,7 @@ class _Context:
         self.stats.stitched = stitched
         self._mark("reference_line")
         self.low_speed = start.v < p.low_speed
-        self.tracks = build_tracks(req.obstacles, self.t, p_min=p.p_min, disks=p.disks)
+        self.tracks = build_tracks(req.obstacles, self.t, p_min=p.p_min, disks=p.disks, cyclist_margin=p.cyclist_margin)
         self._project_tracks()
         if p.ignore_followers:
             self.tracks = self._without_followers(self.tracks)
@@ -547,6 +548,7 @@ class _Context:
         hits = collision_check(
             x, y, None, self.ego_offsets, self.ego_radius, self.tracks_local, p.collision_margin, ego_cos, ego_sin
         )
+        hits = self._tolerate_start_overlaps(hits, x, y, ego_cos, ego_sin, self.tracks_local, self.origin)
         tr = self.tracks
         rej["collision"] = hits[:, tr.hard].any(axis=1) if tr.count else np.zeros(n, dtype=bool)
         t3 = time.perf_counter()
@@ -557,6 +559,33 @@ class _Context:
             "collision": (t3 - t2) * 1e3,
         }
         return out
+
+    def _tolerate_start_overlaps(self, hits, x, y, ego_cos, ego_sin, tracks, origin, report=True):
+        """Clear contacts with obstacles already overlapping the ego at t = 0 that never deepen
+        (start_overlap.py); report the overlapping obstacles and the tolerated candidates per obstacle."""
+        c = self.start_cart
+        hits, examined, q0, tolerated = start_overlap.tolerate(
+            hits,
+            x,
+            y,
+            ego_cos,
+            ego_sin,
+            self.ego_offsets,
+            self.ego_radius,
+            tracks,
+            self.p.collision_margin,
+            (float(c.x) - origin[0], float(c.y) - origin[1], float(c.yaw)),
+            self.p.start_overlap_tolerance,
+        )
+        if not report or examined.size == 0:
+            return hits
+        touching = (q0 > 0.0) & (tracks.hard[examined] | (tracks.probability[examined] > 0.0))
+        if np.any(touching):
+            owner = tracks.obstacle[examined]
+            owners = np.unique(owner[touching])
+            kept = [np.count_nonzero(tolerated[:, owner == o].any(axis=1)) for o in owners]
+            self.stats.start_overlaps = {str(tracks.ids[int(o)]): int(k) for o, k in zip(owners, kept, strict=True)}
+        return hits
 
     def _lateral_low_speed(self, cand_d, s, sd, sdd, sddd, T):
         """Low-speed lateral motion d(s) (Werling): quintic in arc length over the distance travelled."""
@@ -675,6 +704,16 @@ class _Context:
                 self.ego_radius,
                 self.tracks,
                 p.collision_margin,
+            )
+            hits = self._tolerate_start_overlaps(
+                hits,
+                traj[0][None],
+                traj[1][None],
+                np.cos(traj[2])[None],
+                np.sin(traj[2])[None],
+                self.tracks,
+                (0.0, 0.0),
+                report=False,
             )
             chosen = traj
             if not (self.tracks.count and np.any(hits[0, self.tracks.hard])):
