@@ -10,7 +10,7 @@ clusters and candidate angles:
    fitted by least squares to the lowest points (initial seeds: z < `seed_height`) and refitted to the
    points within `ground_band` of it, `ground_iterations` times; points more than `ground_height` above
    the final plane are obstacles. For grazing rays the band shrinks (:func:`ground_threshold`): a far
-   car's bumper under the lowest ground-reaching ring is only ~0.1 m up but metres short of the ground.
+   car's bumper under the lowest ground-reaching ring is only a few cm up but ~1 m short of the ground.
 3. **Clustering**: the obstacle points below `max_obstacle_z` are binned into a BEV occupancy grid of
    `cell` metres, dilated by `link` cells (beyond `link_range`; gaps up to 2 link + 1 cells join, so
    sparse far rings and dropped returns do not split an object) and its 8-connected components
@@ -27,13 +27,17 @@ clusters and candidate angles:
 6. **Classes by size and height** (:func:`classify`): pedestrian (footprint <= 1.2 x 1 m, up to 2.2 m
    tall, and able to reach PED_MIN_TOP: a small piece the next ring up passed over is lower than a
    person, i.e. a far car's back or corner, and is a vehicle), cyclist (1.2-2.2 m long, 0.3-1 m wide,
-   1.55-2.2 m tall: a rider's head is above a car's roof),
+   1.55-2.2 m tall: a rider's head is above a car's roof; or, end-on within ~20 m, an upright back at
+   least CYCLIST_BACK wide, counting the azimuth column its ends may fall between, without depth and
+   lower than RIDER_TOP: wider and shorter than a person),
    vehicle (otherwise, up to `max_extent`); the rest is dropped. Far away only one or two rings reach an
    object, so the minimum-height tests use the highest the object can be without the next channel up
    having hit it (top return + range x vertical resolution).
    **Boxes**: a vehicle seen from one or two sides is shorter than it is: when both visible edges are
-   short, the one nearer the prior width is taken for its back or front; then its box is grown to the
-   prior size (4.5 x 1.8 m) away from the sensor (the hidden sides are the far ones). A pedestrian's
+   short, the one nearer the prior width is taken for its back or front (one longer than the prior
+   width by SIDE_MARGIN is a side); then its box is grown to the prior size (4.5 x 1.8 m) away from the
+   sensor (the hidden sides are the far ones), except a side seen alone (thinner than SINGLE_FACE: an
+   occluder cut it at an unknown end), grown about its middle; a cyclist's likewise to 1.8 x 0.6 m. A pedestrian's
    centre is put half a body behind the centroid of its (near-side) points. A cluster that "floats"
    (the next channel below its lowest return passes above `max_floor` there and saw nothing) is, at a
    vehicle's size, a car's roof line seen apart from its back and is dropped; a floating pedestrian is a
@@ -42,7 +46,7 @@ clusters and candidate angles:
    with the share of the prior box actually seen (AP ranks by it: well-seen boxes first).
 7. **Duplicates** (a side split by an occluder): greedy non-maximum suppression per class by point count
    (BEV IoU > 0.05 or centre inside a kept box); small non-vehicle fragments (<= FRAGMENT_POINTS points)
-   inside a vehicle's box are dropped.
+   inside a vehicle's box, or pedestrian-sized ones inside a cyclist's (its side seen apart), are dropped.
 """
 
 from __future__ import annotations
@@ -64,6 +68,19 @@ PED_MIN_TOP = 1.7
 """m: a pedestrian is at least this tall (the simulator's are 1.8 m; its cars 1.5 m)."""
 VEHICLE_PART = 0.3
 """m: the shortest visible piece of a vehicle kept (a far car's corner under one ring)."""
+CYCLIST_BACK = 0.58
+"""m: the narrowest visible back of a rider seen end-on (a bicycle with rider is 0.6 m wide, a person 0.5 m)."""
+RIDER_TOP = 1.72
+"""m: a rider's highest return is below this (1.7 m tall; a standing adult is 1.8 m)."""
+RIDER_GAP = 0.08
+"""m: end-on riders are told from people only where the azimuth columns are this close (~20 m out):
+farther, one column more or less is the whole 0.1 m difference in width."""
+CROWD_TOP = 1.53
+"""m: a cluster whose top return is above this is taller than a car's roof (1.5 m): people, maybe touching."""
+SINGLE_FACE = 0.3
+"""m: a vehicle rectangle thinner than this is one face seen (no corner to anchor the box on)."""
+SIDE_MARGIN = 0.05
+"""m: a visible face longer than the prior width by more than this is a side, never a back or front."""
 
 
 @dataclass(frozen=True)
@@ -77,6 +94,9 @@ class DetectorConfig:
     ground_height: float = 0.15  # m above the plane: obstacle points
     ground_range_margin: float = 2.0  # m: a grazing ray stopped this much short of the ground is an obstacle
     min_ground_height: float = 0.05  # m: the height band never shrinks below this (see ground_threshold)
+    far_range: float = 50.0  # m: beyond this the next two settings apply instead (the lowest rings' ground)
+    far_range_margin: float = 0.6  # m
+    far_min_ground_height: float = 0.01  # m
     max_obstacle_z: float = 3.0  # m above the plane: points clustered
     cell: float = 0.2  # m, BEV grid
     link: int = 1  # cells of dilation before labelling: gaps up to (2 link + 1) cells join
@@ -165,13 +185,18 @@ def ground_threshold(xyz: np.ndarray, sensor_z: float, cfg: DetectorConfig) -> n
     r + dz / s: near the horizon (far rings) a car's bumper only `ground_range_margin` short of the
     ray's ground point is just s x margin above the plane (0.1 m at 64 m for the -1.6 deg ring), inside
     the usual height band. So the band is `ground_height` (steep rays) shrinking to s x margin (grazing
-    rays), never below `min_ground_height` (plane and range noise).
+    rays), never below `min_ground_height` (plane and range noise). Beyond `far_range` (the lowest
+    rings meet the ground 55-70 m out) the bottom of a car's back is hit ~1 m short of the ring's
+    ground point, only 1-3 cm up: there the margin is `far_range_margin` (0.017 m at 64 m) and the
+    floor `far_min_ground_height` (the simulator's far ground returns scatter by < 0.55 m in range).
     """
     if cfg.ground_range_margin <= 0 or sensor_z <= 0:
         return np.full(len(xyz), cfg.ground_height)
     r = np.maximum(np.hypot(xyz[:, 0], xyz[:, 1]), 1e-6)
     slope = np.maximum(sensor_z - xyz[:, 2], 0.0) / r
-    return np.clip(slope * cfg.ground_range_margin, cfg.min_ground_height, cfg.ground_height)
+    near = np.clip(slope * cfg.ground_range_margin, cfg.min_ground_height, cfg.ground_height)
+    far = np.clip(slope * cfg.far_range_margin, cfg.far_min_ground_height, cfg.ground_height)
+    return np.where(r >= cfg.far_range, far, near)
 
 
 def cluster(points: np.ndarray, mount: Extrinsics, cfg: DetectorConfig | None = None) -> Clusters:
@@ -292,7 +317,7 @@ def split_crowds(
     """Split clusters that are several people (or a person and a car) touching in the BEV grid.
 
     Candidates: clusters within `near` m (dense returns), >= 1.2 m long, whose top return is at
-    least PED_MIN_TOP - 0.1 (taller than a car's roof; a car's cabin alone is one part). Their points
+    least CROWD_TOP (taller than a car's roof; a car's cabin alone is one part). Their points
     above 1 m (upper bodies, a car's cabin) are labelled again on a finer `cell` grid without dilation;
     with two or more parts of >= 3 points, every point of the cluster goes to the nearest part (BEV).
     Loops over the few candidates. Limit: where no ring passes above ~1.6 m on the group (e.g. 15 m
@@ -305,7 +330,7 @@ def split_crowds(
     rmin = np.full(k, np.inf)
     np.minimum.at(rmin, cid, r)
     cid = cid.copy()
-    for c in np.flatnonzero((count >= 10) & (zmax >= PED_MIN_TOP - 0.1) & (rmin <= near)):
+    for c in np.flatnonzero((count >= 10) & (zmax >= CROWD_TOP) & (rmin <= near)):
         idx = np.flatnonzero(cid == c)
         p = xyz[idx]
         if np.ptp(p[:, 0]) < 1.2 and np.ptp(p[:, 1]) < 1.2:
@@ -329,21 +354,42 @@ def split_crowds(
     return cid, k
 
 
-def classify(length: np.ndarray, width: np.ndarray, height: np.ndarray, top: np.ndarray | None = None) -> np.ndarray:
+def classify(
+    length: np.ndarray,
+    width: np.ndarray,
+    height: np.ndarray,
+    top: np.ndarray | None = None,
+    gap: np.ndarray | float | None = None,
+) -> np.ndarray:
     """Class per box from its size (length >= width), m: 'vehicle', 'pedestrian', 'cyclist' or ''.
 
     `height` is the highest return; `top` (default: `height`) the highest the object can be without
     the next channel up having hit it: far away the rings are sparse, and a car 50 m out may show a
-    single ring at 0.5 m.
+    single ring at 0.5 m. `gap`: the spacing of neighbouring azimuth columns at the object, m (the
+    points of a face span its width less up to one column; None: unknown, no end-on rider test).
     """
     top = height if top is None else np.maximum(top, height)
     out = np.full(len(length), "", dtype=object)
     # An adult (>= PED_MIN_TOP tall) would have been hit by the next ring up: a small cluster that ring
     # passed over is lower than a person, i.e. the visible corner or back of a car (far away, one ring).
     ped = (length <= 1.2) & (width <= 1.0) & (top >= PED_MIN_TOP) & (height <= 2.2)
+    # A rider seen end-on: an upright back wider than a person's (a bicycle's handlebar width, CYCLIST_BACK)
+    # and without depth, whose top return stays below a standing adult's head.
+    g = np.full(len(length), np.inf) if gap is None else np.asarray(gap, dtype=float)
+    rider = (
+        (length + g >= CYCLIST_BACK)
+        & (g <= RIDER_GAP)
+        & (length <= 0.8)
+        & (width <= 0.45)
+        & (height >= 1.2)
+        & (height < RIDER_TOP)
+        & (top >= 1.55)
+    )
+    ped &= ~rider
     # A thin face 1.2-2.2 m long is a vehicle's front or back far more often than a bicycle's side.
     # A rider's head is above a car's roof: a car's back with a bit of its side is not a cyclist.
     cyc = ~ped & (length <= 2.2) & (width >= 0.3) & (width <= 1.0) & (height >= 1.55) & (height <= 2.2)
+    cyc |= rider
     part = (top < PED_MIN_TOP) & (length >= VEHICLE_PART)
     veh = ~ped & ~cyc & (top >= 0.8) & (height <= 3.2) & ((length >= 1.2) | (width >= 1.0) | part)
     out[ped], out[cyc], out[veh] = "pedestrian", "cyclist", "vehicle"
@@ -351,11 +397,16 @@ def classify(length: np.ndarray, width: np.ndarray, height: np.ndarray, top: np.
 
 
 def detect(
-    points: np.ndarray, mount: Extrinsics, cfg: DetectorConfig | None = None, vertical_resolution: float = 0.0225
+    points: np.ndarray,
+    mount: Extrinsics,
+    cfg: DetectorConfig | None = None,
+    vertical_resolution: float = 0.0225,
+    azimuth_resolution: float = 2 * math.pi / 1600,
 ) -> list[DetectedObject]:
     """Oriented boxes (body frame) of the objects in one sweep's (N, 4) sensor-frame points.
 
-    `vertical_resolution` is the angle between neighbouring channels, rad (default: 40 deg over 32 channels).
+    `vertical_resolution` is the angle between neighbouring channels, rad (default: 40 deg over 32
+    channels); `azimuth_resolution` between neighbouring columns (default: 1600 per rotation).
     """
     cfg = cfg or DetectorConfig()
     if cfg.kind == "learned":
@@ -382,7 +433,7 @@ def detect(
     swap = e2 > e1
     length, width = np.where(swap, e2, e1), np.where(swap, e1, e2)
     yaw = np.where(swap, th + 0.5 * math.pi, th)
-    kind = classify(length, width, zmax, top)
+    kind = classify(length, width, zmax, top, rmin * azimuth_resolution)
     # Road vehicles are at most ~2.6 m wide: a wider rectangle is a building's corner (its upper part
     # above the rings that reach it far away) or several objects in one cluster.
     keep = (kind != "") & (length <= cfg.max_extent) & ((kind != "vehicle") | (width <= cfg.max_vehicle_width))
@@ -397,10 +448,18 @@ def detect(
         if kd == "vehicle":
             # Both visible edges short (a back and a bit of a side, or one face): the edge nearer the
             # prior width is the back or front, and the heading runs across it.
-            if L <= 2.2 and abs(L - PRIOR["vehicle"][1]) < abs(W - PRIOR["vehicle"][1]):
+            w0 = PRIOR["vehicle"][1]
+            back = L - w0 <= SIDE_MARGIN and abs(L - w0) < abs(W - w0)
+            if back:
                 L, W, yw0 = W, L, yw0 + 0.5 * math.pi
-            x, y, L, W = _grow(x, y, yw0, L, W, *PRIOR["vehicle"])
+            # A side seen alone is cut short by an occluder at either end: grown about its middle.
+            x, y, L, W = _grow(x, y, yw0, L, W, *PRIOR["vehicle"], middle=not back and W < SINGLE_FACE)
             h = max(h, min(1.5, float(top[i])))
+        elif kd == "cyclist":
+            # End-on (only the rider's back seen): the heading runs across it and the box grows away.
+            if PRIOR["cyclist"][1] + 0.2 >= L and abs(L - PRIOR["cyclist"][1]) < abs(W - PRIOR["cyclist"][1]):
+                L, W, yw0 = W, L, yw0 + 0.5 * math.pi
+            x, y, L, W = _grow(x, y, yw0, L, W, *PRIOR["cyclist"])
         elif kd == "pedestrian":
             # Only the near side is seen: the centre lies half a body behind the points' centroid.
             r = max(math.hypot(mx[i], my[i]), 1e-6)
@@ -441,28 +500,32 @@ VISIBLE_FLOOR = 0.5
 
 def _suppress(dets: list[DetectedObject]) -> list[DetectedObject]:
     """Drop duplicate fragments (a roof line behind a car's back, a split side): NMS per class by points,
-    and small non-vehicle fragments (<= FRAGMENT_POINTS points) whose centre lies in a vehicle's box."""
+    and small non-vehicle fragments (<= FRAGMENT_POINTS points) whose centre lies in the box of a vehicle
+    (or, for a pedestrian, of a cyclist with more points)."""
     out: list[DetectedObject] = []
     for kind in ("vehicle", "pedestrian", "cyclist"):
         same = [d for d in dets if d.kind == kind]
         boxes = [(d.x, d.y, d.yaw, d.length, d.width) for d in same]
         out += [same[i] for i in suppress(boxes, [float(d.points) for d in same])]
-    cars = [(d.x, d.y, d.yaw, d.length, d.width) for d in out if d.kind == "vehicle"]
+    hosts = [((d.x, d.y, d.yaw, d.length, d.width), d.kind, d.points) for d in out if d.kind != "pedestrian"]
     return [
         d
         for d in out
-        if d.kind == "vehicle" or d.points > FRAGMENT_POINTS or not any(inside(d.x, d.y, b) for b in cars)
+        if d.kind == "vehicle"
+        or d.points > FRAGMENT_POINTS
+        or not any(k != d.kind and (k == "vehicle" or n > d.points) and inside(d.x, d.y, b) for b, k, n in hosts)
     ]
 
 
 def _grow(
-    x: float, y: float, yaw: float, L: float, W: float, L0: float, W0: float
+    x: float, y: float, yaw: float, L: float, W: float, L0: float, W0: float, middle: bool = False
 ) -> tuple[float, float, float, float]:
-    """Grow a partly seen box to at least (L0, W0), moving its centre away from the sensor (origin)."""
+    """Grow a partly seen box to at least (L0, W0), moving its centre away from the sensor (origin);
+    `middle`: the length grows about the centre (which end is hidden is unknown)."""
     c, s = math.cos(yaw), math.sin(yaw)
     along, across = x * c + y * s, -x * s + y * c  # centre in the box axes, seen from the origin
     if L < L0:
-        along += math.copysign(0.5 * (L0 - L), along)
+        along += 0.0 if middle else math.copysign(0.5 * (L0 - L), along)
         L = L0
     if W < W0:
         across += math.copysign(0.5 * (W0 - W), across)

@@ -38,12 +38,21 @@ def near(dets, x, y, r):
 
 def test_ground_band_shrinks_with_the_rays_slope():
     cfg = DetectorConfig()
-    # Steep ray (10 m, 1.9 m sensor): the full band; the -1.6 deg ring at 64 m: slope 0.028 -> 0.056 m.
-    pts = np.array([[10.0, 0.0, 0.0], [64.0, 0.0, 1.9 - 64.0 * math.tan(math.radians(1.61))], [200.0, 0.0, 0.0]])
+    # Steep ray (10 m, 1.9 m sensor): the full band; a -2.7 deg ray at 40 m: slope 0.047 -> 0.095 m;
+    # at 64 m (beyond far_range): slope 0.028 -> 0.017 m.
+    pts = np.array(
+        [
+            [10.0, 0.0, 0.0],
+            [40.0, 0.0, 1.9 - 40.0 * math.tan(math.radians(2.7))],
+            [64.0, 0.0, 1.9 - 64.0 * math.tan(math.radians(1.61))],
+            [200.0, 0.0, 0.0],
+        ]
+    )
     thr = ground_threshold(pts, 1.9, cfg)
     assert thr[0] == pytest.approx(cfg.ground_height)
-    assert thr[1] == pytest.approx(math.tan(math.radians(1.61)) * cfg.ground_range_margin, rel=0.02)
-    assert thr[2] == pytest.approx(cfg.min_ground_height)
+    assert thr[1] == pytest.approx(math.tan(math.radians(2.7)) * cfg.ground_range_margin, rel=0.02)
+    assert thr[2] == pytest.approx(math.tan(math.radians(1.61)) * cfg.far_range_margin, rel=0.02)
+    assert thr[3] == pytest.approx(cfg.far_min_ground_height)
     # Without the sensor height (or with the margin off) the band is the fixed one.
     assert (ground_threshold(pts, 0.0, cfg) == cfg.ground_height).all()
 
