@@ -53,9 +53,9 @@ def test_pedestrian_behind_parked_car_on_perception(town_path):
     m, perceive, requests = drive_on_perception("pedestrian_behind_parked_car")
     kinds = [i.kind for i in m.infractions]
     assert not any(k.startswith("collision") for k in kinds), kinds
-    # Known gap (README): on this seed the pedestrian standing against the van merges with it into one
-    # too-wide box and the ego waits beside it until the route times out; the safety claim is what holds.
-    assert m.route_completion > 20.0
+    # On this seed the pedestrian standing against the van merges with it into one too-wide box that the
+    # stopped ego already touches; the planner's start-overlap rule lets it drive on without closing in.
+    assert m.end == "completed", (m.end, m.route_completion)
     pedestrians = {str(o.id) for r in requests for o in r.obstacles if o.kind == "pedestrian"}
     assert pedestrians, "the pedestrian was tracked and planned around"
     assert not any(a.id.startswith("trk-") for a in perceive.run.ground_truth().actors), "truth keeps its own ids"
