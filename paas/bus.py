@@ -346,6 +346,33 @@ def raise_for_replies(key: str, replies: Sequence[RawReply], timeout: float) -> 
     raise QueryFailedError(f"{key}: " + "; ".join(r.text() for r in replies))
 
 
+def query_first(
+    session: zenoh.Session,
+    key: str,
+    payload: bytes | Any = b"",
+    *,
+    timeout: float,
+    target: zenoh.QueryTarget | None = None,
+) -> RawReply:
+    """Send one query and return its first ok reply as soon as it arrives (at most `timeout` s).
+
+    Unlike `query_raw`, it does not wait for the end of the reply stream (the final message of every
+    matching queryable, e.g. replicas that let the query go): the rest of the stream is dropped.
+    Raises NoReplyError / QueryTimeoutError / QueryFailedError as `raise_for_replies` does.
+    """
+    kwargs: dict[str, Any] = {"payload": _as_payload(payload), "timeout": timeout}
+    kwargs["consolidation"] = zenoh.ConsolidationMode.NONE
+    if target is not None:
+        kwargs["target"] = target
+    errors = []
+    for reply in session.get(key, **kwargs):
+        if reply.ok is not None:
+            return RawReply(_payload_bytes(reply.ok.payload), True, str(reply.ok.key_expr))
+        errors.append(RawReply(_payload_bytes(reply.err.payload), False, None))
+    raise_for_replies(key, errors, timeout)
+    raise AssertionError("unreachable: raise_for_replies raises without ok replies")
+
+
 def query(
     session: zenoh.Session,
     key: str,

@@ -6,7 +6,8 @@ Per session `sid` (keys from schemas.keys):
   out  `session_ego_estimate(sid)` (EgoEstimate, CongestionControl.BLOCK) after every IMU sample (the
        IMU rate), with covariance, `converged`, and the accepted / rejected counts by reason; before
        start-up (no fix and compass yet) an EgoEstimate with status 'error', converged false.
-Messages are handled one at a time, in arrival order, by one worker (the core re-orders by stamp);
+Messages are handled one at a time, in arrival order, in the subscriber callback (no thread hand-off on
+the lockstep critical path; the core re-orders by stamp);
 undecodable payloads are counted by the subscriber, invalid / stale / outlier ones by the core.
 Liveliness token `keys.alive("localization", instance)` once the map is loaded.
 """
@@ -14,7 +15,6 @@ Liveliness token `keys.alive("localization", instance)` once the map is loaded.
 from __future__ import annotations
 
 import logging
-import queue
 import threading
 import time
 
@@ -54,14 +54,13 @@ def main(config: LocalizationConfig) -> int:
         header = parse_xodr(xodr).header
         loc = localizer_for(header, config)
         out = rt.publisher(keys.session_ego_estimate(config.session), block=True)
-        inbox: queue.SimpleQueue = queue.SimpleQueue()
+        lock = threading.Lock()
 
-        def work() -> None:
-            while not rt.stopping:
-                try:
-                    msg = inbox.get(timeout=0.2)
-                except queue.Empty:
-                    continue
+        def handle(msg) -> None:
+            # In the subscriber callback, not on a worker thread: a thread hand-off per message costs
+            # ~0.3 ms of wake-up on the lockstep critical path (IMU -> estimate -> pipeline); the lock
+            # keeps messages one at a time (Zenoh delivers one session's samples in arrival order).
+            with lock:
                 try:
                     est = loc.push(msg)
                     if est is None and isinstance(msg, ImuSample) and loc.kf is None:
@@ -73,25 +72,24 @@ def main(config: LocalizationConfig) -> int:
 
         sid = config.session
         subs = [
-            rt.subscribe(keys.session_gnss(sid), GnssFix, inbox.put),
-            rt.subscribe(keys.session_imu(sid), ImuSample, inbox.put),
-            rt.subscribe(keys.session_speedometer(sid), SpeedSample, inbox.put),
+            rt.subscribe(keys.session_gnss(sid), GnssFix, handle),
+            rt.subscribe(keys.session_imu(sid), ImuSample, handle),
+            rt.subscribe(keys.session_speedometer(sid), SpeedSample, handle),
         ]
-        worker = threading.Thread(target=work, name="localization-worker", daemon=True)
-        worker.start()
         log.info("localizing for session %s, alive at %s", sid, rt.declare_alive())
 
         def report() -> None:
-            undecodable = sum(s.decode_errors for s in subs)
+            with lock:  # the counters change in the callbacks
+                undecodable = sum(s.decode_errors for s in subs)
+                accepted, rejected = dict(loc.accepted), dict(loc.rejected)
             log.info(
                 "converged %s, accepted %s, rejected %s, undecodable %d",
                 loc.converged,
-                dict(loc.accepted),
-                dict(loc.rejected),
+                accepted,
+                rejected,
                 undecodable,
             )
 
         rt.wait(tick=report, every=config.stats_interval)
-        worker.join(timeout=2.0)
         report()
     return 0

@@ -92,27 +92,47 @@ def bench_core(cycles: int, warmup: int = 5) -> list[dict]:
 
 
 def bench_round_trip(queries: int) -> dict:
-    """Round trip of real queries router -> planner process -> client, minus the planner's compute."""
+    """Round trip of real queries router -> planner process -> client, minus the planner's compute.
+
+    `compute_ms` is the planner's own time from receipt of the payload to the plan (request decode and
+    validation included; the reply's encoding, ~0.03 ms, not). The round trip is split into the client's
+    request encoding, the query (transport both ways through the router, the adapter, the planner), and
+    the client's reply decoding; the overhead is round trip - compute_ms."""
+    from paas import bus
     from paas.launcher import running_services
+    from schemas.planner import PlanReply
     from services.planner.client import PlannerClient
 
     req = standard_request(10)
     with running_services(planners=1) as stack, PlannerClient(connect=[stack.endpoint], timeout=5.0) as client:
         for _ in range(20):
             client.plan(req)
-        rtt, compute = [], []
+        rtt, compute, enc, dec = [], [], [], []
         for _ in range(queries):
             t0 = time.perf_counter()
-            reply = client.plan(req)
-            rtt.append((time.perf_counter() - t0) * 1e3)
+            payload = bus.encode(req)
+            t1 = time.perf_counter()
+            raw = client.plan_raw(payload)
+            t2 = time.perf_counter()
+            reply = bus.decode(raw, PlanReply)
+            t3 = time.perf_counter()
+            rtt.append((t3 - t0) * 1e3)
+            enc.append((t1 - t0) * 1e3)
+            dec.append((t3 - t2) * 1e3)
             compute.append(reply.stats.compute_ms)
     overhead = np.asarray(rtt) - np.asarray(compute)
     return {
         "queries": queries,
+        "request_bytes": len(payload),
+        "reply_bytes": len(raw),
         "round_trip_p50_ms": round(percentile(rtt, 50), 3),
         "round_trip_p99_ms": round(percentile(rtt, 99), 3),
+        "compute_p50_ms": round(percentile(compute, 50), 3),
         "overhead_p50_ms": round(percentile(overhead, 50), 3),
         "overhead_p99_ms": round(percentile(overhead, 99), 3),
+        "client_encode_p50_ms": round(percentile(enc, 50), 3),
+        "client_decode_p50_ms": round(percentile(dec, 50), 3),
+        "load_average_1min": round(os.getloadavg()[0], 2),
     }
 
 
@@ -145,7 +165,9 @@ def print_table(result: dict, out=sys.stdout) -> None:
         print(
             f"Zenoh round trip ({rt['queries']} queries via a Python router): p50 {rt['round_trip_p50_ms']:.2f} ms,"
             f" p99 {rt['round_trip_p99_ms']:.2f} ms; overhead (round trip - compute) p50 {rt['overhead_p50_ms']:.2f}"
-            f" ms, p99 {rt['overhead_p99_ms']:.2f} ms",
+            f" ms, p99 {rt['overhead_p99_ms']:.2f} ms (client encode {rt['client_encode_p50_ms']:.3f} ms, decode"
+            f" {rt['client_decode_p50_ms']:.3f} ms; {rt['request_bytes']} B request, {rt['reply_bytes']} B reply;"
+            f" load average {rt['load_average_1min']:.1f}); compute = receipt to plan, request decode included",
             file=out,
         )
 

@@ -55,16 +55,15 @@ class PlannerClient:
         """Send request bytes as they are; returns the reply bytes of the first replica that answered."""
         timeout = self.timeout if timeout is None else timeout
         try:
-            replies = bus.raise_for_replies(
-                keys.PLANNER_PLAN, bus.query_raw(self.session, keys.PLANNER_PLAN, payload, timeout=timeout), timeout
-            )
+            # the first ok reply, without waiting for the rest of the stream (replicas that let it go)
+            reply = bus.query_first(self.session, keys.PLANNER_PLAN, payload, timeout=timeout)
         except bus.NoReplyError as exc:
             raise PlannerUnavailable(f"no planner serves {keys.PLANNER_PLAN}") from exc
         except bus.QueryTimeoutError as exc:
             raise PlannerTimeout(f"no planner reply within {timeout:g} s") from exc
         except bus.QueryFailedError as exc:
             raise PlannerError(str(exc)) from exc
-        return replies[0].payload
+        return reply.payload
 
     def plan(self, request: PlanRequest | Mapping[str, Any], timeout: float | None = None) -> PlanReply:
         """Send one request (a PlanRequest, or a dict in the wire layout) and return the decoded reply."""

@@ -40,6 +40,7 @@ class SimRun:
         )
         self._gt = self.world.ground_truth(session)
         self.keeper.update(self._gt)
+        self._unscored = False
         nav = dataclasses.replace(scenario.navigation, rear_to_centre=self.world.vehicle_params.rear_to_centre)
         self.sensors = NavigationSensors(
             nav, GeoReference.of(self.world.roadmap), seed=self.seed, session=session, dt=DT
@@ -82,18 +83,31 @@ class SimRun:
         """The OpenDRIVE text of the scenario's town (what the map queryable serves)."""
         return town_path(self.scenario.town).read_text()
 
-    def advance(self, command: AgentCommand | None, *, late: bool = False) -> GroundTruth:
-        """Simulate one tick following `command` (None: keep the last one); score the new frame."""
+    def advance(self, command: AgentCommand | None, *, late: bool = False, defer_score: bool = False) -> GroundTruth:
+        """Simulate one tick following `command` (None: keep the last one); score the new frame.
+
+        `defer_score=True` leaves the scoring of the new frame to `score_pending()`, so a lockstep loop
+        can publish the frame first and score it while the agent works on it (the same scores: the
+        keeper sees the same frames in the same order; `finished` and `metrics()` lag until then)."""
         if late:
             self.keeper.record_late_tick()
         self.world.step(DT, command)
         self._gt = self.world.ground_truth(self.session)
-        self.keeper.update(self._gt)
         self._nav = self._sample_navigation()
+        self._unscored = defer_score
+        if not defer_score:
+            self.keeper.update(self._gt)
         return self._gt
 
+    def score_pending(self) -> None:
+        """Score the current frame if `advance(defer_score=True)` left it unscored (else nothing)."""
+        if self._unscored:
+            self._unscored = False
+            self.keeper.update(self._gt)
+
     def metrics(self) -> Metrics:
-        """Running (or, once finished, final) scores."""
+        """Running (or, once finished, final) scores (of every frame so far: a deferred one is scored first)."""
+        self.score_pending()
         return self.keeper.metrics()
 
     def perception_sensors(self, *, lidar: bool = True, camera: bool = True) -> list[tuple[int, Callable[[], object]]]:

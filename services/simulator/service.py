@@ -10,8 +10,10 @@ Per session `sid` (keys from schemas.keys):
   in          `session_agent_trajectory(sid)` (AgentCommand).
 Lockstep (default): tick k+1 is simulated only once the agent's command for tick k arrived or
 `agent_deadline_s` of wall time passed (then the tick counts late and the ego keeps following its last
-trajectory); 0 waits forever, for bit-exact runs. Real-time mode paces ticks on the wall clock and
-never waits. The run starts when the agent's liveliness token appears and ends with the route.
+trajectory); 0 waits forever, for bit-exact runs. In lockstep a frame is scored after it is
+published, while the agent works on it (same scores, shorter critical path). Real-time mode paces
+ticks on the wall clock and never waits. The run starts when the agent's liveliness token appears
+and ends with the route.
 """
 
 from __future__ import annotations
@@ -128,6 +130,13 @@ def run_session(run: SimRun, rt: bus.ServiceRuntime, config: SimulatorConfig) ->
             if k % every_k == 0:
                 publish()
         if config.lockstep:
+            # Score frame k while the agent works on it (off the critical path); the frame that ends the
+            # route is thus published once as 'running' before the final 'finished' tick.
+            run.score_pending()
+            if run.finished:
+                break
+            if k > 0 and k % every == 0:
+                metrics_pub.put(run.metrics())
             command = box.wait_for(k, deadline)
             late = command is None
             if late and run.keeper.late_ticks & (run.keeper.late_ticks + 1) == 0:
@@ -142,8 +151,8 @@ def run_session(run: SimRun, rt: bus.ServiceRuntime, config: SimulatorConfig) ->
             pause = t_wall0 + (k + 1) * DT / config.realtime_factor - time.perf_counter()
             if pause > 0:
                 time.sleep(pause)
-        run.advance(command, late=late)
-        if run.tick_index % every == 0:
+        run.advance(command, late=late, defer_score=config.lockstep)
+        if not config.lockstep and run.tick_index % every == 0:
             metrics_pub.put(run.metrics())
     final = run.metrics()
     final.wall_time = time.perf_counter() - t_wall0

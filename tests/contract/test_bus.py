@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import threading
@@ -110,6 +111,38 @@ def test_typed_query_helpers(router):
             bus.query(router.session, keys.session("bus", "nobody"), Ping(n=1), Ping, timeout=5)
     finally:
         served.close()
+
+
+def test_query_first_returns_at_the_first_reply_without_waiting_for_the_stream_end(router):
+    key = keys.session("bus", "first")
+    held: list = []
+    # a second queryable on the key that holds every query 1.5 s before letting it go (no reply)
+    slow = router.session.declare_queryable(key, held.append, complete=False)
+    served = bus.serve(router.session, key, lambda p: b"fast:" + p, lambda e: b"")
+    try:
+        t0 = time.perf_counter()
+        first = bus.query_first(router.session, key, b"x", timeout=5)
+        took = time.perf_counter() - t0
+        assert first.ok and first.payload == b"fast:x" and first.key_expr == key
+        assert took < 1.0, took
+        t0 = time.perf_counter()
+        threading.Timer(1.5, lambda: [q.drop() for q in list(held)]).start()
+        raw = bus.query_raw(router.session, key, b"y", timeout=5)  # waits for the held query's end
+        assert [r.payload for r in raw if r.ok] == [b"fast:y"] and time.perf_counter() - t0 > 1.0
+        with pytest.raises(bus.NoReplyError):
+            bus.query_first(router.session, keys.session("bus", "nobody-first"), b"", timeout=5)
+        mute = router.session.declare_queryable(keys.session("bus", "mute"), held.append, complete=False)
+        try:
+            with pytest.raises(bus.QueryTimeoutError):
+                bus.query_first(router.session, keys.session("bus", "mute"), b"", timeout=0.3)
+        finally:
+            mute.undeclare()
+    finally:
+        for q in held:
+            with contextlib.suppress(Exception):
+                q.drop()
+        served.close()
+        slow.undeclare()
 
 
 def test_typed_subscriber_counts_bad_payloads_and_keeps_going(router):

@@ -47,6 +47,14 @@ class PipelineConfig(CoreConfig):
         default=0.2,
         metadata=about("wait this long for the estimate of a frame's stamp, then use the newest", at_least(0.0)),
     )
+    prediction_wait_s: float = field(
+        default=0.1,
+        metadata=about(
+            "lockstep: wait this long for the prediction service's PredictionSet of a planned frame's stamp (once"
+            " predictions arrive), then use the newest (0: never wait)",
+            at_least(0.0),
+        ),
+    )
     objects_source: Literal["auto", "perception", "ground_truth"] = field(
         default="auto",
         metadata=about(

@@ -10,6 +10,8 @@ Per session `sid` (keys from schemas.keys):
        actors and traffic-light states whenever the perception service runs, `objects_source`; in lockstep
        a frame whose sweep is due waits up to `perception_wait_s` for them; missing or stale outputs
        make the agent brake),
+       `session_predictions(sid)` (PredictionSet: in lockstep a planned frame waits up to `prediction_wait_s`
+       for the set of its own stamp, once sets arrive; else the newest),
        `session_map(sid)` (queried once: MapReply.xodr parsed from text),
        `session_route(sid)` (subscribed, and queried at start-up);
   out  `session_planner_request(sid)` / `session_planner_reply(sid)` (every request and reply, for replays),
@@ -86,6 +88,8 @@ class Pipeline:
         self.road_map: RoadMap | None = None
         self.agent: PipelineAgent | None = None
         self._predictions: PredictionSet | None = None
+        self._predictions_cond = threading.Condition()
+        self.predictions_late = 0  # planned frames whose PredictionSet did not come within prediction_wait_s
         self._estimate: EgoEstimate | None = None
         self._estimate_cond = threading.Condition()
         self.use_estimate = config.ego_source == "estimate"
@@ -105,12 +109,24 @@ class Pipeline:
         self._route_new.set()
 
     def _on_predictions(self, ps: PredictionSet) -> None:
-        if self._predictions is None or ps.stamp >= self._predictions.stamp:
-            self._predictions = ps
+        with self._predictions_cond:
+            if self._predictions is None or ps.stamp >= self._predictions.stamp:
+                self._predictions = ps
+            self._predictions_cond.notify_all()
 
     def _latest_predictions(self, gt: GroundTruth):
-        """The newest PredictionSet as {id: hypotheses} with its stamp (the core judges freshness)."""
-        ps = self._predictions
+        """The PredictionSet of frame `gt` as {id: hypotheses} with its stamp (the core judges freshness).
+
+        In lockstep, once predictions arrive, waits up to `prediction_wait_s` for the set of the frame's own
+        stamp, as the in-process loop predicts the frame it plans (planning on the previous frame's set was
+        seen to change outcomes: unprotected_left_turn seed 1 times out instead of completing); then the newest."""
+        with self._predictions_cond:
+            wait = self.config.prediction_wait_s if self.lockstep else 0.0
+            if self._predictions is not None and wait > 0.0:
+                ok = self._predictions_cond.wait_for(lambda: self._predictions.stamp >= gt.stamp - 1e-6, timeout=wait)
+                if not ok:
+                    self.predictions_late += 1
+            ps = self._predictions
         if ps is None or ps.stamp > gt.stamp + 1e-9:
             return None
         return {o.id: o.predictions for o in ps.objects}, ps.stamp
@@ -246,7 +262,13 @@ class Pipeline:
         log.info("planning for session %s, alive at %s", sid, token)
 
         def report() -> None:
-            log.info("frames %s, skipped %d, perception %s", self.counts, self._latest.skipped, self.feed.counts)
+            log.info(
+                "frames %s, skipped %d, predictions late %d, perception %s",
+                self.counts,
+                self._latest.skipped,
+                self.predictions_late,
+                self.feed.counts,
+            )
 
         reason = rt.wait(tick=report, every=cfg.stats_interval)
         worker.join(timeout=max(2.0, cfg.planner_timeout_s + 1.0))

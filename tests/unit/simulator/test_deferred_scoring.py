@@ -1,0 +1,64 @@
+"""The lockstep service scores a frame after publishing it (`SimRun.advance(defer_score=True)` +
+`score_pending()`): the scores must be exactly those of scoring inside `advance`, frame by frame."""
+
+from __future__ import annotations
+
+import msgspec
+import pytest
+
+from services.planner.pipeline.agent import PipelineAgent
+from services.planner.pipeline.baseline import baseline_plan
+from services.planner.pipeline.core import CoreConfig, PipelineCore
+from services.simulator.run import SimRun
+from services.simulator.world.scenario import SCENARIO_DIR, load_scenario
+
+TICKS = 160
+
+
+def _agent(run: SimRun) -> PipelineAgent:
+    core = PipelineCore(run.world.roadmap, run.route, CoreConfig(speed_cap=run.scenario.speed_cap))
+    return PipelineAgent(core, baseline_plan)
+
+
+def _strip(m) -> dict:
+    d = msgspec.to_builtins(m)
+    d.pop("wall_time", None)
+    return d
+
+
+@pytest.mark.timeout(60)
+def test_deferred_scoring_gives_the_same_scores_frame_by_frame():
+    scenario = load_scenario(f"{SCENARIO_DIR}/static_obstacle.yaml")
+    now, later = SimRun(scenario, 1), SimRun(scenario, 1)
+    agent_now, agent_later = _agent(now), _agent(later)
+    progressed = False
+    for _ in range(TICKS):
+        # the service's order: publish frame k, score it, wait for the agent's command, advance
+        later.score_pending()
+        assert later.finished == now.finished
+        if now.finished:
+            break
+        cmd_now, cmd_later = agent_now(now.ground_truth()), agent_later(later.ground_truth())
+        assert msgspec.to_builtins(cmd_now) == msgspec.to_builtins(cmd_later)
+        now.advance(cmd_now)
+        later.advance(cmd_later, defer_score=True)
+        assert later.ground_truth() == now.ground_truth()
+        # metrics() scores a deferred frame first: never a stale score
+        assert _strip(later.metrics()) == _strip(now.metrics())
+        progressed = progressed or now.metrics().route_completion > 0.0
+    assert progressed, "the run must get somewhere for the comparison to mean anything"
+
+
+def test_unscored_frame_lags_until_score_pending():
+    scenario = load_scenario(f"{SCENARIO_DIR}/static_obstacle.yaml")
+    run = SimRun(scenario, 1)
+    agent = _agent(run)
+    for _ in range(40):
+        run.advance(agent(run.ground_truth()))
+    before = run.keeper.metrics().sim_time
+    run.advance(agent(run.ground_truth()), defer_score=True)
+    assert run.keeper.metrics().sim_time == before  # not scored yet
+    run.score_pending()
+    assert run.keeper.metrics().sim_time > before
+    run.score_pending()  # idempotent
+    assert run.keeper.metrics().sim_time == pytest.approx(before + 0.05)
