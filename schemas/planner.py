@@ -23,7 +23,9 @@ MAX_HYPOTHESES = 8
 MAX_PREDICTION_SAMPLES = 2_000
 
 ObstacleKind = Literal["vehicle", "pedestrian", "cyclist", "static"]
-StopKind = Literal["red_light", "yellow_light", "stop_sign", "goal"]
+# Stop kinds: red_light and stop_sign always hold; yellow_light and crosswalk (a pedestrian on or due at a crosswalk
+# on the path) hold only while the ego can still stop comfortably, and are dropped once it is committed; goal holds.
+StopKind = Literal["red_light", "yellow_light", "stop_sign", "goal", "crosswalk"]
 Mode = Literal["velocity_keeping", "following", "stopping", "merging", "emergency_stop"]
 MODES: tuple[str, ...] = Mode.__args__  # type: ignore[attr-defined]
 

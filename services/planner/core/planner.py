@@ -230,7 +230,7 @@ class _Context:
             s, d = float(s[0]), float(d[0])
             if abs(d) > p.stop_ignore_distance or s < front - p.stop_behind_tolerance:
                 continue
-            if stop.kind == "yellow_light":
+            if stop.kind in ("yellow_light", "crosswalk"):
                 dist = max(s - front, 0.0)
                 need = st.s_dot**2 / (2.0 * dist) if dist > 1e-6 else (np.inf if st.s_dot > 0.1 else 0.0)
                 if need > self.sp.a_brake_comfort:

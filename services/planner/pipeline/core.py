@@ -23,7 +23,13 @@ of the request is made of, and why:
   and a standing obstacle of a kind in `pass_kinds` (default: "static" props) overlaps it within
   `pass_lookahead_m` ahead, the oncoming driving lane directly to its left is added to the left
   bound from behind the ego up to `pass_return_m` past the obstacle, so the planner can pass it (its
-  collision checks still guard against oncoming traffic). Roads with a same-direction lane beside
+  collision checks still guard against oncoming traffic), and the reference path swings round it
+  (quintic ramps of max(`pass_ramp_m`, v * `pass_ramp_s`)) to run `pass_clearance_m` left of its side:
+  the planner's lattice offsets are relative to the reference, and a pass planned at the smallest
+  offset that just clears the obstacle's disks failed on the next replan once the perceived box
+  moved a decimetre (every candidate then collided from its start). A vehicle counts after standing
+  `parked_after_s` (standing: slower than `standing_speed` and within `standing_radius_m` of where it
+  stopped, robust to a perceived car's speed jitter). Roads with a same-direction lane beside
   pass within it; a queue of stopped vehicles is never passed on the oncoming lane; junctions never
   open one.
 * **stops**: red and yellow lights whose controlled lanes (TrafficLight.lanes) include a lane of the
@@ -33,7 +39,11 @@ of the request is made of, and why:
   per sign on the route: approach (a `stop_sign` stop at the line) -> waiting once the ego stands
   (v < `stop_speed`) within `stop_sign_near_m` of the line -> released after `stop_sign_wait_s` when
   no moving road user is within `conflict_radius_m` of the route's path through the junction (or
-  standing on it), or after `stop_sign_give_up_s`. The `goal` stop sits just past the route's end (front bumper half a length + 1 m beyond it).
+  standing on it), or after `stop_sign_give_up_s`. Crosswalks (map objects) the route crosses hold the
+  ego 0.5 m before their entry while a pedestrian is on the route across them (within half the ego's
+  width + `crosswalk_corridor_m`) or walking towards it and due within `crosswalk_clear_s`; sent as
+  `crosswalk` (held when the planner can stop comfortably, dropped once committed). The `goal` stop
+  sits just past the route's end (front bumper half a length + 1 m beyond it).
 * **obstacles**: `GroundTruth.actors` within `obstacle_radius_m`, nearest first, constant velocity
   (no hypotheses) unless a prediction set is given and fresh (sim time, `max_prediction_age_s`); its
   samples are re-timed to start at the request's stamp.
@@ -129,11 +139,64 @@ class CoreConfig:
     parked_after_s: float = field(
         default=4.0, metadata=about("a vehicle standing this long with no stop ahead counts as parked, s", positive)
     )
+    standing_speed: float = field(
+        default=1.0,
+        metadata=about(
+            "an actor slower than this that stays within standing_radius_m stands (a perceived parked car's "
+            "filtered speed jitters up to ~0.8 m/s while its box settles), m/s",
+            positive,
+        ),
+    )
+    standing_radius_m: float = field(
+        default=1.0,
+        metadata=about("a standing actor stays this near where it stopped (perceived boxes jitter), m", positive),
+    )
     queue_gap_m: float = field(
         default=25.0, metadata=about("a standing vehicle this close before a stop is queued, not parked, m", positive)
     )
     pass_return_m: float = field(
         default=20.0, metadata=about("opposite lane offered this far past it, m", at_least(0.0))
+    )
+    pass_clearance_m: float = field(
+        default=1.2,
+        metadata=about(
+            "while passing, the reference runs this far (side to side) left of the blocker: the planner's 3-disk "
+            "model needs ~0.75 m between two 1.8 m wide boxes, the rest absorbs a perceived box's error, m",
+            at_least(0.0),
+        ),
+    )
+    pass_ramp_m: float = field(
+        default=15.0,
+        metadata=about("the reference shifts over at least this length before and after a blocker, m", positive),
+    )
+    crosswalk_corridor_m: float = field(
+        default=0.75,
+        metadata=about(
+            "a pedestrian this near (beyond half the ego's width) the route across a crosswalk is on it, m",
+            at_least(0.0),
+        ),
+    )
+    crosswalk_clear_s: float = field(
+        default=3.0,
+        metadata=about(
+            "the ego holds before a crosswalk while a pedestrian on it would reach its path within this (the time "
+            "to cross it from a standstill), s",
+            at_least(0.0),
+        ),
+    )
+    crosswalk_release_s: float = field(
+        default=1.0,
+        metadata=about(
+            "a crosswalk hold lasts this long after the last pedestrian stopped blocking (a walker briefly lost "
+            "by the tracker next to another one must not release it), s",
+            at_least(0.0),
+        ),
+    )
+    pass_ramp_s: float = field(
+        default=3.0,
+        metadata=about(
+            "and over at least the ego's speed times this, when the pass opens (gentle at speed), s", positive
+        ),
     )
     stop_speed: float = field(default=0.1, metadata=about("below this speed the ego counts as stopped, m/s", positive))
     stop_sign_near_m: float = field(
@@ -344,6 +407,44 @@ class _Change:
 
 
 @dataclasses.dataclass
+class _Crosswalk:
+    """A crosswalk on the route: entry / exit (route s), outline polygon (N, 2), the route's points across it."""
+
+    id: str
+    s_in: float
+    s_out: float
+    polygon: np.ndarray
+    path: np.ndarray
+
+
+def _inside_polygon(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Even-odd rule: which of the points (M, 2) lie inside the closed polygon (N, 2) (vectorised over both)."""
+    x0, y0 = poly[:, 0], poly[:, 1]
+    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
+    px, py = pts[:, 0:1], pts[:, 1:2]
+    crosses = (y0 > py) != (y1 > py)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xc = x0 + (py - y0) * (x1 - x0) / (y1 - y0)
+    return np.count_nonzero(crosses & (px < xc), axis=1) % 2 == 1
+
+
+def _distance_to_polyline(px: np.ndarray, py: np.ndarray, line: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance of points to a polyline (K, 2) and the unit vector from each point to its nearest point."""
+    a, b = line[:-1], line[1:]
+    d = b - a
+    l2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)
+    t = np.clip(((px[:, None] - a[:, 0]) * d[:, 0] + (py[:, None] - a[:, 1]) * d[:, 1]) / l2, 0.0, 1.0)
+    fx, fy = a[:, 0] + t * d[:, 0], a[:, 1] + t * d[:, 1]
+    dist = np.hypot(fx - px[:, None], fy - py[:, None])
+    k = np.argmin(dist, axis=1)
+    rows = np.arange(px.size)
+    best = dist[rows, k]
+    ux = (fx[rows, k] - px) / np.maximum(best, 1e-9)
+    uy = (fy[rows, k] - py) / np.maximum(best, 1e-9)
+    return best, np.column_stack([ux, uy])
+
+
+@dataclasses.dataclass
 class _StopSign:
     """One stop sign on the route: its line (route s) and the route's path through the junction it guards."""
 
@@ -402,6 +503,7 @@ class _RouteModel:
         self._bands()
         self.changes = self._changes()
         self.stop_signs = self._stop_signs()
+        self.crosswalks = self._crosswalks()
 
     # -- per-point lane band ---------------------------------------------------------------
     def _bands(self) -> None:
@@ -510,6 +612,31 @@ class _RouteModel:
                     signs.setdefault(round(s_line * 2.0) / 2.0, _StopSign(f"{sign.id}@{line}", s_line, xy))
         return sorted(signs.values(), key=lambda st: st.s_line)
 
+    # -- crosswalks ------------------------------------------------------------------------
+    def _crosswalks(self) -> list[_Crosswalk]:
+        """Every crosswalk the route crosses: its entry and exit (route s), outline and the route across it."""
+        out = []
+        pts = np.column_stack([self.x, self.y])
+        for cw in getattr(self.map, "crosswalks", ()):
+            poly = np.asarray(cw.polygon, dtype=float)
+            if poly.shape[0] < 3:
+                continue
+            lo, hi = poly.min(axis=0) - 1.0, poly.max(axis=0) + 1.0
+            near = np.flatnonzero(np.all((pts >= lo) & (pts <= hi), axis=1))
+            if near.size == 0:
+                continue
+            inside = near[_inside_polygon(pts[near], poly)]
+            if inside.size == 0:
+                continue
+            # one crossing per run of consecutive route points inside (a route may cross twice)
+            for run in np.split(inside, np.flatnonzero(np.diff(inside) > 1) + 1):
+                a, b = int(run[0]), int(run[-1])
+                s_in = float(self.s[max(a - 1, 0)] + 0.5 * (self.s[a] - self.s[max(a - 1, 0)]))
+                s_out = float(self.s[b] + 0.5 * (self.s[min(b + 1, self.n - 1)] - self.s[b]))
+                path = pts[max(a - 1, 0) : min(b + 2, self.n)]
+                out.append(_Crosswalk(cw.id, s_in, s_out, poly, path))
+        return sorted(out, key=lambda c: c.s_in)
+
     # -- lookups ---------------------------------------------------------------------------
     def line_s(self, lane: MapLane | None, junction: bool, i: int) -> float:
         """Route s of a lane's stop line: the entry of a junction lane, the end of an approach lane.
@@ -567,6 +694,31 @@ class _RouteModel:
         return -math.sin(h) * (x - px) + math.cos(h) * (y - py)
 
 
+@dataclasses.dataclass(frozen=True)
+class _Pass:
+    """An open pass round standing obstacles: the opposite lane is drivable up to route s `reach`; the
+    reference shifts `shift` m left (route-lateral) beside the blockers, which span s_rear..s_front."""
+
+    blocker: str
+    reach: float
+    s_rear: float
+    s_front: float
+    shift: float
+    ramp: float
+
+    def merged(self, other: _Pass) -> _Pass:
+        """Both passes as one (the later blocker's id; the union of the extents; the larger shift)."""
+        blocker = other.blocker if other.reach >= self.reach else self.blocker
+        return _Pass(
+            blocker,
+            max(self.reach, other.reach),
+            min(self.s_rear, other.s_rear),
+            max(self.s_front, other.s_front),
+            max(self.shift, other.shift),
+            max(self.ramp, other.ramp),
+        )
+
+
 @dataclasses.dataclass
 class _SignState:
     """State of one stop sign: approach -> waiting (since `since`) -> released."""
@@ -598,8 +750,10 @@ class PipelineCore:
         self._previous: Trajectory | None = None
         self._last_stamp: float | None = None
         self._signs = {sign.id: _SignState() for sign in self.model.stop_signs}
-        self._standing: dict[str, float] = {}
-        self._pass: tuple[str, float] | None = None  # (blocker id, route s up to which the pass stays open)
+        self._standing: dict[str, tuple[float, float, float]] = {}  # actor id -> (x, y, since) where it stopped
+        self._crosswalk_blocked: dict[str, float] = {}  # crosswalk id -> last stamp a pedestrian blocked it
+        self._queued: dict[str, float] = {}  # actor id -> when it last stood queued before a stop (this standstill)
+        self._pass: _Pass | None = None  # the open pass round a standing obstacle
         self._now = 0.0
         self.explain: dict = {}
 
@@ -672,7 +826,12 @@ class PipelineCore:
 
         self._update_standing(gt)
         stops = self._stops(gt, light_states, s_e, s_front, s_to, off)
-        passing = self._passing(gt.actors, ps, px, py, left, s_front, [s for _, s in stops])
+        passing = self._passing(gt.actors, ps, px, py, s_front, [s for _, s in stops], off, float(ego.width), v)
+        if passing is not None:
+            # the reference swings round the blocker; the opposite lane is drivable up to the pass's end
+            ps, px, py, left, right = self._reference(
+                s_e - cfg.path_behind_m, s_to, off + self._nudge(), pass_reach=self._pass.reach
+            )
         target = self._target_lane(s_e)
         limit = float(np.interp(s_e, m.s, m.speed_limit)) if m.speed_limit.size else math.nan
         desired = min(limit, cfg.speed_cap) if math.isfinite(limit) and limit > 0 else cfg.speed_cap
@@ -780,8 +939,10 @@ class PipelineCore:
         return TargetLane(d=d, width=min(max(width, 0.5), 10.0))
 
     # -- reference path and bounds ------------------------------------------------------------
-    def _reference(self, s_from: float, s_to: float, off: np.ndarray):
-        """Route arc lengths, x, y and road bounds of the reference points between s_from and s_to."""
+    def _reference(self, s_from: float, s_to: float, off: np.ndarray, pass_reach: float | None = None):
+        """Route arc lengths, x, y and road bounds of the reference points between s_from and s_to.
+
+        With `pass_reach`, the oncoming lane beside a single-lane band is added to the left bound up to there."""
         m, sp = self.model, self.config.path_spacing_m
         L = m.length
         k0 = math.ceil(max(s_from, 0.0) / sp - 1e-9)
@@ -798,38 +959,75 @@ class PipelineCore:
         o = np.interp(sc, m.s, off)
         left = np.interp(sc, m.s, m.band_left) - o
         right = np.interp(sc, m.s, m.band_right) - o
+        if pass_reach is not None:
+            left = left + np.where(g <= pass_reach, np.interp(sc, m.s, m.opposite), 0.0)
         keep = np.concatenate([[True], np.hypot(np.diff(x), np.diff(y)) > 0.05])
         g, x, y, left, right = g[keep], x[keep], y[keep], left[keep], right[keep]
         return g, x, y, np.maximum(left, MIN_BOUND), np.minimum(right, -MIN_BOUND)
 
     def _update_standing(self, gt: GroundTruth) -> None:
-        """Since when each actor has been standing still (sim time); moving actors are forgotten."""
-        still = {a.id for a in gt.actors if abs(a.v) < self.config.stop_speed}
-        self._standing = {i: self._standing.get(i, gt.stamp) for i in still}
+        """Where and since when (sim time) each actor has been standing; moving actors are forgotten.
+
+        Standing means going nowhere: slower than `standing_speed` and within `standing_radius_m` of where
+        it stopped (a move farther restarts the clock there). Judged on displacement, not on one frame's
+        speed, because a perceived car's filtered speed jitters around zero (up to ~0.8 m/s while a new
+        track's box settles) and an instantaneous threshold restarted its clock again and again."""
+        cfg = self.config
+        standing = {}
+        for a in gt.actors:
+            if a.kind != "static" and abs(a.v) >= cfg.standing_speed:
+                continue
+            at = self._standing.get(a.id)
+            if at is None or math.hypot(a.x - at[0], a.y - at[1]) > cfg.standing_radius_m:
+                at = (a.x, a.y, gt.stamp)
+            standing[a.id] = at
+        self._standing = standing
+        self._queued = {k: t for k, t in self._queued.items() if k in standing}  # a move ends the queueing
         self._now = gt.stamp
+
+    def standing_for(self, actor_id: str) -> float:
+        """How long (s) the actor has been standing at the last step (0 when moving or unknown)."""
+        at = self._standing.get(actor_id)
+        return 0.0 if at is None else self._now - at[2]
 
     def _blocks_as_parked(self, a: Actor, s_a: float, stop_s: Sequence[float]) -> bool:
         """A vehicle counts as a standing obstacle once it stood `parked_after_s` with no stop ahead of it
-        within `queue_gap_m` (a car waiting at a light or a sign is a queue, never passed)."""
+        within `queue_gap_m` (a car waiting at a light or a sign is a queue, never passed). The clock runs
+        from the last time it was queued: a car that waited at a red light and has not moved off yet when
+        the light turns green is still the queue's head, not a parked car."""
         cfg = self.config
-        if a.kind != "vehicle" or self._now - self._standing.get(a.id, self._now) < cfg.parked_after_s:
+        if a.kind != "vehicle" or a.id not in self._standing:
             return False
-        return not any(0.0 <= s - s_a <= cfg.queue_gap_m for s in stop_s)
+        if any(0.0 <= s - s_a <= cfg.queue_gap_m for s in stop_s):
+            self._queued[a.id] = self._now
+            return False
+        since = max(self._standing[a.id][2], self._queued.get(a.id, -math.inf))
+        return self._now - since >= cfg.parked_after_s
 
     def _passing(
-        self, actors: Sequence[Actor], ps, px, py, left: np.ndarray, s_front: float, stop_s: Sequence[float] = ()
+        self,
+        actors: Sequence[Actor],
+        ps,
+        px,
+        py,
+        s_front: float,
+        stop_s: Sequence[float] = (),
+        off: np.ndarray | None = None,
+        ego_width: float = 1.8,
+        ego_speed: float = 0.0,
     ) -> str | None:
-        """Open the opposite lane (left bound, in place) when a standing obstacle blocks the lane ahead."""
+        """The standing obstacle blocking the lane ahead that the ego passes on the opposite lane (or None).
+
+        Sets `self._pass`: the blockers' extent along the route and the reference's shift beside them, enough
+        for the ego to pass `pass_clearance_m` from their left sides (within the opposite lane), kept until the
+        ego's front is past the pass's end even once the blocker is out of sight."""
         cfg, m = self.config, self.model
-        candidates = [
-            a for a in actors if abs(a.v) < cfg.stop_speed and (a.kind in cfg.pass_kinds or a.kind == "vehicle")
-        ]
-        if not candidates:
-            return None
+        off = np.zeros(m.n) if off is None else off
+        candidates = [a for a in actors if a.id in self._standing and (a.kind in cfg.pass_kinds or a.kind == "vehicle")]
         ax, ay = px[:-1], py[:-1]
         dx, dy = np.diff(px), np.diff(py)
         l2 = np.maximum(dx * dx + dy * dy, 1e-12)
-        blocker, reach = None, -math.inf
+        found: _Pass | None = None
         for a in candidates:
             if math.hypot(a.x - px[0], a.y - py[0]) > cfg.pass_lookahead_m + 60.0:
                 continue
@@ -842,27 +1040,51 @@ class PipelineCore:
             if a.kind not in cfg.pass_kinds and not self._blocks_as_parked(a, s_a, stop_s):
                 continue
             seg_h = math.atan2(dy[k], dx[k])
-            d_a = -math.sin(seg_h) * (a.x - px[k]) + math.cos(seg_h) * (a.y - py[k])
+            d_a = -math.sin(seg_h) * (a.x - px[k]) + math.cos(seg_h) * (a.y - py[k])  # from the reference
             rel = a.yaw - seg_h
             half = 0.5 * (abs(a.width * math.cos(rel)) + abs(a.length * math.sin(rel)))
-            w = float(np.interp(min(max(s_a, 0.0), m.length), m.s, m.own_width))
-            if abs(d_a) - half < 0.5 * w:
-                end = s_a + 0.5 * max(a.length, a.width) + cfg.pass_return_m
-                if end > reach:
-                    blocker, reach = a.id, end
-        # Keep a pass open until the ego is past it, even once the blocker is no longer ahead.
-        if blocker is None and self._pass is not None and s_front < self._pass[1]:
-            blocker, reach = self._pass
-        if blocker is None:
+            half_len = 0.5 * (abs(a.length * math.cos(rel)) + abs(a.width * math.sin(rel)))
+            sc = min(max(s_a, 0.0), m.length)
+            w = float(np.interp(sc, m.s, m.own_width))
+            if abs(d_a) - half >= 0.5 * w:
+                continue
+            # shift of the reference beside it: its left side + clearance + half the ego, inside the opposite lane
+            o_a = float(np.interp(sc, m.s, off))
+            room = float(np.interp(sc, m.s, m.band_left) + np.interp(sc, m.s, m.opposite)) - o_a - 0.5 * ego_width
+            shift = min(max(d_a + half + cfg.pass_clearance_m + 0.5 * ego_width, 0.0), max(room - 0.2, 0.0))
+            ramp = max(cfg.pass_ramp_m, cfg.pass_ramp_s * ego_speed)
+            p = _Pass(a.id, s_a + half_len + cfg.pass_return_m, s_a - half_len, s_a + half_len, shift, ramp)
+            found = p if found is None else found.merged(p)
+        if found is None and self._pass is not None and s_front < self._pass.reach:
+            found = self._pass  # keep a pass open until the ego is past it, even once the blocker is out of sight
+        if found is None:
             self._pass = None
             return None
-        if self._pass is None or self._pass[0] != blocker or reach > self._pass[1]:
-            self._pass = (blocker, reach)
-        blocker, reach = self._pass
+        old = self._pass
+        fresh = old is None or found is old or s_front >= old.reach or found.s_rear > old.reach
+        # the ramps keep the length they had when the pass opened (the reference stays put tick after tick)
+        self._pass = found if fresh else dataclasses.replace(old.merged(found), ramp=old.ramp)
         opp = np.interp(np.clip(ps, 0.0, m.length), m.s, m.opposite)
-        zone = (ps <= reach) & (opp > 0.0)
-        left[zone] += opp[zone]
-        return blocker if zone.any() else None
+        if not ((ps <= self._pass.reach) & (opp > 0.0)).any():
+            return None
+        return self._pass.blocker
+
+    def _nudge(self) -> np.ndarray:
+        """Route-lateral shift of the reference at every route point for the open pass (smooth ramps in and out).
+
+        The shift ramps up over the pass's ramp length to reach its full value `pass_clearance_m` before the blocker's
+        rear, holds beside it and ramps back down after its front (a quintic smoothstep: continuous in slope
+        and curvature, so the reference stays smooth)."""
+        p, m, cfg = self._pass, self.model, self.config
+        if p is None or p.shift <= 0.0:
+            return np.zeros(m.n)
+        ramp = p.ramp
+        gap = 0.5 * cfg.pass_clearance_m + 1.0
+        ramp_out = max(min(ramp, p.reach - p.s_front - gap), 1.0)
+        u_in = np.clip((m.s - (p.s_rear - gap - ramp)) / ramp, 0.0, 1.0)
+        u_out = np.clip(((p.s_front + gap + ramp_out) - m.s) / ramp_out, 0.0, 1.0)
+        u = np.minimum(u_in, u_out)
+        return p.shift * u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
 
     # -- stops -------------------------------------------------------------------------------
     def _stops(self, gt: GroundTruth, light_states, s_e: float, s_front: float, s_to: float, off: np.ndarray):
@@ -884,6 +1106,10 @@ class PipelineCore:
                 found.append((s_line, kind))
         for s_line in self._stop_sign_lines(gt, s_e, s_front, s_to):
             found.append((s_line, "stop_sign"))
+        for s_line in self._crosswalk_lines(gt, s_front, s_to):
+            # `crosswalk`: held when the planner can stop comfortably, dropped otherwise (a pedestrian's right of way
+            # never calls for an emergency stop on the crosswalk; the planner's collision checks still guard the walker)
+            found.append((s_line, "crosswalk"))
         # The goal holds the front bumper just past the route's end, so the ego's centre reaches it
         # (the Leaderboard completes a route at > 99 % within 10 m of its end).
         s_goal = m.length + 0.5 * gt.ego.length + GOAL_OVERSHOOT_M
@@ -948,6 +1174,50 @@ class PipelineCore:
                     st.state = "released"
                     continue
             lines.append(sign.s_line)
+        return lines
+
+    def _crosswalk_lines(self, gt: GroundTruth, s_front: float, s_to: float) -> list[float]:
+        """Hold lines (route s, 0.5 m before the entry) of the crosswalks ahead that a pedestrian is on.
+
+        A pedestrian inside the crosswalk's bounding box (grown by 1 m: stepping on) blocks it when it is
+        within half the ego's width plus `crosswalk_corridor_m` of the route across it (unless walking off it,
+        already clear of the ego's half width), or walking towards that route and due there within
+        `crosswalk_clear_s` (about the time to cross from the line: 0.5 m + its width + the ego's length). The
+        hold lasts `crosswalk_release_s` after the last blocking frame. Entering then would leave the ego
+        stopped on the crosswalk with walkers heading into its side (junction_pedestrians on perception: the
+        ego crept in between walkers, found no feasible plan and was walked into)."""
+        cfg = self.config
+        if not self.model.crosswalks:
+            return []
+        peds = [a for a in gt.actors if a.kind == "pedestrian"]
+        px = np.array([a.x for a in peds])
+        py = np.array([a.y for a in peds])
+        vx = np.array([a.v * math.cos(a.yaw) for a in peds])
+        vy = np.array([a.v * math.sin(a.yaw) for a in peds])
+        corridor = 0.5 * gt.ego.width + cfg.crosswalk_corridor_m
+        lines = []
+        for cw in self.model.crosswalks if peds else ():
+            s_line = cw.s_in - 0.5
+            if s_line < s_front - STOP_BEHIND_TOLERANCE or s_line > s_to:
+                continue
+            lo, hi = cw.polygon.min(axis=0) - 1.0, cw.polygon.max(axis=0) + 1.0
+            box = (px >= lo[0]) & (px <= hi[0]) & (py >= lo[1]) & (py <= hi[1])
+            if not box.any():
+                continue
+            idx = np.flatnonzero(box)
+            dist, u = _distance_to_polyline(px[idx], py[idx], cw.path)
+            closing = vx[idx] * u[:, 0] + vy[idx] * u[:, 1]  # speed towards the route, m/s
+            due = (closing > 0.1) & (dist - corridor <= closing * cfg.crosswalk_clear_s)
+            # on the path: unless already walking off it (past the ego's half width, leaving at > 0.5 m/s)
+            on = (dist <= corridor) & ((closing > -0.5) | (dist <= 0.5 * gt.ego.width + 0.3))
+            if np.any(on | due):
+                self._crosswalk_blocked[cw.id] = gt.stamp
+        for cw in self.model.crosswalks:
+            s_line = cw.s_in - 0.5
+            if s_line < s_front - STOP_BEHIND_TOLERANCE or s_line > s_to:
+                continue
+            if gt.stamp - self._crosswalk_blocked.get(cw.id, -math.inf) <= cfg.crosswalk_release_s:
+                lines.append(s_line)
         return lines
 
     def _junction_clear(self, gt: GroundTruth, sign: _StopSign) -> bool:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import msgspec
 import numpy as np
 import pytest
 
@@ -125,16 +126,35 @@ def test_single_lane_road_bounds_are_the_ego_lane(core, route, town01):
     assert np.all(left > 0.5 * req.ego.width) and np.all(right < -0.5 * req.ego.width)
 
 
+def _route_lateral(route, x, y):
+    """(route s, signed lateral offset, left > 0) of a point, from the nearest route point."""
+    rx, ry = np.asarray(route.x), np.asarray(route.y)
+    i = int(np.argmin(np.hypot(rx - x, ry - y)))
+    j = min(i + 1, len(rx) - 1)
+    i = j - 1
+    h = math.atan2(ry[j] - ry[i], rx[j] - rx[i])
+    return _route_s_of(route, x, y), -math.sin(h) * (x - rx[i]) + math.cos(h) * (y - ry[i])
+
+
 def test_static_obstacle_in_the_lane_opens_the_opposite_lane_to_pass(core, route, town01):
     ego = sc.ego_at(route, 5.0, v=8.0)
     box = sc.actor(route, 30.0, kind="static", oid="box", length=2.0, width=1.5)
     req = core.step(sc.frame(ego, actors=[box]))
-    left = np.asarray(req.road.left)
-    s = np.array([_route_s_of(route, x, y) for x, y in sc.path_xy(req)])
+    s, ref = np.array([_route_lateral(route, x, y) for x, y in sc.path_xy(req)]).T
+    left = np.asarray(req.road.left) + ref  # the bounds in route-lateral terms (the reference swings round the box)
+    right = np.asarray(req.road.right) + ref
     width = town01.lanes[APPROACH].width.mean()
     assert core.explain["passing"] == "box"
     np.testing.assert_allclose(left[s < 50.0], 1.5 * width, atol=0.05)  # own half lane + the opposite lane
     np.testing.assert_allclose(left[(s > 53.0) & (s < 85.0)], 0.5 * width, atol=0.05)  # back in lane 20 m past
+    np.testing.assert_allclose(right, -0.5 * width, atol=0.05)
+    # The reference runs pass_clearance_m + half the ego left of the box's side beside it, on the route elsewhere.
+    beside = np.abs(s - 30.0) < 1.0
+    np.testing.assert_allclose(ref[beside], 0.75 + 1.2 + 0.5 * ego.width, atol=0.05)
+    ramp = 3.0 * 8.0  # pass_ramp_s x the ego's speed (more than pass_ramp_m)
+    np.testing.assert_allclose(ref[(s < 30.0 - 1.0 - 1.6 - ramp) | (s > 30.0 + 1.0 + 1.6 + 18.4)], 0.0, atol=0.05)
+    # quintic ramps (1 m spacing): slope at most 15/8 of shift / ramp, no sideways step
+    assert np.abs(np.diff(ref)).max() <= 1.875 * ref.max() / 18.4 + 0.02
     reply = sc.plan(req)
     assert reply.status == "ok", reply.error
     # The plan goes round it on the left rather than through it.
@@ -341,3 +361,55 @@ def test_previous_reply_is_sent_for_stitching(core, route):
     assert core.step(sc.frame(ego, tick=4, stamp=0.2)).previous_trajectory is None
     core.observe_reply(reply)
     assert core.step(sc.frame(ego, tick=200, stamp=10.0)).previous_trajectory is None  # too old to stitch
+
+
+# ---------------------------------------------------------------------------- parked vehicles (perceived)
+
+# A perceived parked car: its filtered speed jitters up to ~0.8 m/s and its box centre by a few decimetres
+# while the track settles (measured on static_obstacle), heading flipping by pi (the box's ambiguity).
+JITTER_V = [0.33, 0.67, 0.79, 0.08, 0.56, 0.31, 0.04, 0.19, 0.29, 0.6, 0.25, 0.16, 0.21, 0.07, 0.7, 0.11]
+JITTER_D = [0.0, 0.4, 0.8, 0.9, 0.7, 0.9, 0.8, 1.0, 0.9, 0.8, 0.9, 0.9, 1.0, 0.8, 0.9, 0.9]
+
+
+def _approach_parked_car(
+    core, route, seconds: float, v_of=lambda k: JITTER_V[k % len(JITTER_V)], moving=0.0, start: int = 0
+):
+    """Frames at 10 Hz (from frame `start`) of the ego standing at s = 5 and a perceived car ahead at s ~ 35."""
+    req = None
+    for k in range(start, start + round(10 * seconds) + 1):
+        car = sc.actor(route, 35.0 + moving * 0.1 * k, JITTER_D[k % len(JITTER_D)] - 0.5, oid="trk-7", v=v_of(k))
+        car = msgspec.structs.replace(car, yaw=car.yaw + (math.pi if k % 3 == 0 else 0.0), length=4.5, width=1.8)
+        req = core.step(sc.frame(sc.ego_at(route, 5.0, v=0.0), tick=2 * k + 1, actors=[car]))
+    return req
+
+
+def test_a_perceived_parked_car_is_passed_after_parked_after_s_despite_speed_jitter(core, route):
+    _approach_parked_car(core, route, 3.5)
+    assert core.explain["passing"] is None  # not yet: it may be waiting
+    assert 3.4 <= core.standing_for("trk-7") <= 3.6  # one clock since the first frame, never restarted
+    req = _approach_parked_car(core, route, 0.9, start=36)  # the same car, 4.5 s in all
+    assert core.explain["passing"] == "trk-7"
+    assert max(req.road.left) > 2.5
+
+
+def test_a_slowly_creeping_car_is_never_taken_for_parked(core, route):
+    # 0.6 m/s: under the speed tolerance, but it leaves its standing circle every ~2 s
+    _approach_parked_car(core, route, 8.0, v_of=lambda k: 0.6, moving=0.6)
+    assert core.explain["passing"] is None
+    assert core.standing_for("trk-7") < 2.5
+
+
+def test_the_head_of_a_queue_is_not_taken_for_parked_when_the_light_turns_green(core, route, town01):
+    # the car ahead waits at our red light (its front ~4 m before the line) for 6 s; then the light turns
+    # green and it has not moved off yet: it was queued, so its parked clock starts only now
+    lead = msgspec.structs.replace(sc.actor(route, 83.0, oid="lead"), length=4.5, width=1.8)
+    red = [sc.light(town01, OUR_LIGHT, "red")]
+    for k in range(61):
+        core.step(sc.frame(sc.ego_at(route, 60.0, v=0.0), tick=2 * k + 1, actors=[lead], lights=red))
+    assert core.explain["passing"] is None
+    for k in range(61, 61 + 30):  # 3 s of green with the lead still standing
+        core.step(sc.frame(sc.ego_at(route, 60.0, v=0.0), tick=2 * k + 1, actors=[lead]))
+    assert core.explain["passing"] is None
+    for k in range(91, 91 + 15):  # 4.5 s since the light turned green: now it is a broken-down car
+        core.step(sc.frame(sc.ego_at(route, 60.0, v=0.0), tick=2 * k + 1, actors=[lead]))
+    assert core.explain["passing"] == "lead"
