@@ -316,17 +316,22 @@ def query_raw(
     No consolidation, so duplicate replies are visible; an empty list means nothing
     serves `key`. Zenoh reports an unanswered query as one error reply "Timeout".
     """
+    return [_raw_reply(reply) for reply in _get(session, key, payload, timeout, target)]
+
+
+def _get(session: zenoh.Session, key: str, payload: bytes | Any, timeout: float, target: zenoh.QueryTarget | None):
+    """The reply stream of one unconsolidated query (duplicates visible)."""
     kwargs: dict[str, Any] = {"payload": _as_payload(payload), "timeout": timeout}
     kwargs["consolidation"] = zenoh.ConsolidationMode.NONE
     if target is not None:
         kwargs["target"] = target
-    replies = []
-    for reply in session.get(key, **kwargs):
-        if reply.ok is not None:
-            replies.append(RawReply(_payload_bytes(reply.ok.payload), True, str(reply.ok.key_expr)))
-        else:
-            replies.append(RawReply(_payload_bytes(reply.err.payload), False, None))
-    return replies
+    return session.get(key, **kwargs)
+
+
+def _raw_reply(reply: zenoh.Reply) -> RawReply:
+    if reply.ok is not None:
+        return RawReply(_payload_bytes(reply.ok.payload), True, str(reply.ok.key_expr))
+    return RawReply(_payload_bytes(reply.err.payload), False, None)
 
 
 def is_timeout(reply: RawReply) -> bool:
@@ -360,15 +365,12 @@ def query_first(
     matching queryable, e.g. replicas that let the query go): the rest of the stream is dropped.
     Raises NoReplyError / QueryTimeoutError / QueryFailedError as `raise_for_replies` does.
     """
-    kwargs: dict[str, Any] = {"payload": _as_payload(payload), "timeout": timeout}
-    kwargs["consolidation"] = zenoh.ConsolidationMode.NONE
-    if target is not None:
-        kwargs["target"] = target
     errors = []
-    for reply in session.get(key, **kwargs):
-        if reply.ok is not None:
-            return RawReply(_payload_bytes(reply.ok.payload), True, str(reply.ok.key_expr))
-        errors.append(RawReply(_payload_bytes(reply.err.payload), False, None))
+    for reply in _get(session, key, payload, timeout, target):
+        raw = _raw_reply(reply)
+        if raw.ok:
+            return raw
+        errors.append(raw)
     raise_for_replies(key, errors, timeout)
     raise AssertionError("unreachable: raise_for_replies raises without ok replies")
 
