@@ -7,10 +7,20 @@ from collections.abc import Callable
 import numpy as np
 
 from services.simulator.world.lights import LightController
-from services.simulator.world.traffic import EgoView
+from services.simulator.world.traffic import DriverRanges, EgoView
 
 FAR_EGO = EgoView(x=1e6, y=1e6, yaw=0.0, v=0.0)
 NO_PEDESTRIANS = np.zeros(0)
+# Every driver the same (degenerate ranges: no per-driver variation).
+IDENTICAL_DRIVERS = DriverRanges(
+    speed_factor=(1.0, 1.0),
+    time_gap=(1.4, 1.4),
+    min_gap=(2.0, 2.0),
+    accel=(2.0, 2.0),
+    comfortable_decel=(3.0, 3.0),
+    wander=(0.0, 0.0),
+    wander_period=(6.0, 6.0),
+)
 
 
 def drive_traffic(tr, net, seconds: float, each: Callable[[float], object] | None = None, *, dt: float = 0.05) -> float:

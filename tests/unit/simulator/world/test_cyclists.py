@@ -17,25 +17,13 @@ from services.simulator.world.traffic import (
     CYCLIST_SIZE,
     KEEP_EDGE,
     CyclistRanges,
-    DriverRanges,
-    EgoView,
     Traffic,
     VehicleSpec,
 )
-from tests.support.traffic import drive_traffic
+from tests.support.traffic import IDENTICAL_DRIVERS, drive_traffic
 
 DT = 0.05
-FAR_EGO = EgoView(x=1e6, y=1e6, yaw=0.0, v=0.0)
-NO_PEDS = np.zeros(0)
-CAR = DriverRanges(
-    speed_factor=(1.0, 1.0),
-    time_gap=(1.4, 1.4),
-    min_gap=(2.0, 2.0),
-    accel=(2.0, 2.0),
-    comfortable_decel=(3.0, 3.0),
-    wander=(0.0, 0.0),
-    wander_period=(6.0, 6.0),
-)
+CAR = IDENTICAL_DRIVERS
 L, W, H = CYCLIST_SIZE
 
 

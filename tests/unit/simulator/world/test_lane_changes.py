@@ -11,12 +11,10 @@ from paas.maps import LaneKey, RoadMap, parse_xodr
 from services.simulator.world.geometry import overlapping_pairs
 from services.simulator.world.lane_change import LaneChangeParams, idm, mobil, neighbours
 from services.simulator.world.network import network_for
-from services.simulator.world.traffic import DriverRanges, EgoView, Traffic, VehicleSpec
-from tests.support.traffic import drive_traffic
+from services.simulator.world.traffic import Traffic, VehicleSpec
+from tests.support.traffic import IDENTICAL_DRIVERS, drive_traffic
 
 DT = 0.05
-FAR_EGO = EgoView(x=1e6, y=1e6, yaw=0.0, v=0.0)
-NO_PEDS = np.zeros(0)
 
 _TWO_LANES = """<?xml version="1.0" encoding="UTF-8"?>
 <OpenDRIVE>
@@ -39,16 +37,7 @@ _TWO_LANES = """<?xml version="1.0" encoding="UTF-8"?>
 </OpenDRIVE>
 """
 
-# Every driver the same (the ranges' midpoints would do too; degenerate ranges make it explicit).
-FIXED = DriverRanges(
-    speed_factor=(1.0, 1.0),
-    time_gap=(1.4, 1.4),
-    min_gap=(2.0, 2.0),
-    accel=(2.0, 2.0),
-    comfortable_decel=(3.0, 3.0),
-    wander=(0.0, 0.0),
-    wander_period=(6.0, 6.0),
-)
+FIXED = IDENTICAL_DRIVERS
 LCP = LaneChangeParams(politeness=(0.3, 0.3), threshold=(0.2, 0.2), duration=(4.0, 4.0))
 
 
