@@ -7,20 +7,9 @@ import numpy as np
 from paas.maps import RoadMap, parse_xodr
 from services.prediction.graph import LANE_CHANGE, build_dense_graph
 from services.prediction.paths import branch_paths
+from tests.support.roads import straight_road_xodr
 
-XODR = """<?xml version="1.0" encoding="UTF-8"?>
-<OpenDRIVE><header revMajor="1" revMinor="4" name="lc" vendor="paas"/>
-<road id="1" length="100" junction="-1"><link/>
- <planView><geometry s="0" x="0" y="0" hdg="0" length="100"><line/></geometry></planView>
- <lanes><laneSection s="0">
-  <center><lane id="0" type="none" level="false"/></center>
-  <right>
-   <lane id="-1" type="driving" level="false"><link/><width sOffset="0" a="3.5" b="0" c="0" d="0"/></lane>
-   <lane id="-2" type="driving" level="false"><link/><width sOffset="0" a="3.5" b="0" c="0" d="0"/></lane>
-  </right>
- </laneSection></lanes>
-</road></OpenDRIVE>
-"""
+XODR = straight_road_xodr(100, name="lc")
 
 
 def test_lane_change_edges_and_paths(tmp_path):

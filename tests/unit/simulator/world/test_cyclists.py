@@ -20,6 +20,7 @@ from services.simulator.world.traffic import (
     Traffic,
     VehicleSpec,
 )
+from tests.support.roads import straight_road_xodr
 from tests.support.traffic import IDENTICAL_DRIVERS, drive_traffic
 
 DT = 0.05
@@ -96,22 +97,7 @@ def test_a_car_behind_a_cyclist_follows_it_at_the_idm_gap_without_overlap(net, e
     assert abs(acc) < 0.05
 
 
-_TWO_LANES = """<?xml version="1.0" encoding="UTF-8"?>
-<OpenDRIVE>
-<header revMajor="1" revMinor="4" name="twolane" vendor="paas"/>
-<road id="1" length="1500" junction="-1">
-  <link/>
-  <planView><geometry s="0" x="0" y="0" hdg="0" length="1500"><line/></geometry></planView>
-  <lanes><laneSection s="0">
-    <center><lane id="0" type="none" level="false"/></center>
-    <right>
-      <lane id="-1" type="driving" level="false"><link/><width sOffset="0" a="3.5" b="0" c="0" d="0"/></lane>
-      <lane id="-2" type="driving" level="false"><link/><width sOffset="0" a="3.5" b="0" c="0" d="0"/></lane>
-    </right>
-  </laneSection></lanes>
-</road>
-</OpenDRIVE>
-"""
+_TWO_LANES = straight_road_xodr(1500, name="twolane")
 
 
 def test_on_a_two_lane_road_a_car_passes_the_cyclist_by_a_lane_change():

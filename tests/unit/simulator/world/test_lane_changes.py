@@ -12,30 +12,12 @@ from services.simulator.world.geometry import overlapping_pairs
 from services.simulator.world.lane_change import LaneChangeParams, idm, mobil, neighbours
 from services.simulator.world.network import network_for
 from services.simulator.world.traffic import Traffic, VehicleSpec
+from tests.support.roads import straight_road_xodr
 from tests.support.traffic import IDENTICAL_DRIVERS, drive_traffic
 
 DT = 0.05
 
-_TWO_LANES = """<?xml version="1.0" encoding="UTF-8"?>
-<OpenDRIVE>
-<header revMajor="1" revMinor="4" name="twolane" vendor="paas"/>
-<road id="1" length="1500" junction="-1">
-  <link/>
-  <planView><geometry s="0" x="0" y="0" hdg="0" length="1500"><line/></geometry></planView>
-  <lanes><laneSection s="0">
-    <left>
-      <lane id="2" type="driving" level="false"><link/><width sOffset="0" a="3.5" b="0" c="0" d="0"/></lane>
-      <lane id="1" type="driving" level="false"><link/><width sOffset="0" a="3.5" b="0" c="0" d="0"/></lane>
-    </left>
-    <center><lane id="0" type="none" level="false"/></center>
-    <right>
-      <lane id="-1" type="driving" level="false"><link/><width sOffset="0" a="3.5" b="0" c="0" d="0"/></lane>
-      <lane id="-2" type="driving" level="false"><link/><width sOffset="0" a="3.5" b="0" c="0" d="0"/></lane>
-    </right>
-  </laneSection></lanes>
-</road>
-</OpenDRIVE>
-"""
+_TWO_LANES = straight_road_xodr(1500, left_lanes=2, name="twolane")
 
 FIXED = IDENTICAL_DRIVERS
 LCP = LaneChangeParams(politeness=(0.3, 0.3), threshold=(0.2, 0.2), duration=(4.0, 4.0))
