@@ -270,9 +270,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--scenarios", nargs="+", default=list(DEFAULT_SCENARIOS))
     p.add_argument("--seed", type=int, default=None, help="seed of every scenario (default: its first)")
     p.add_argument("--seconds", type=float, default=20.0, help="sim seconds per scenario")
-    p.add_argument("--detector", choices=("both", "learned", "classical"), default="both", help="detector(s) to score")
+    p.add_argument(
+        "--detector", choices=("all", "refined", "learned", "classical"), default="all", help="detector(s) to score"
+    )
     args = p.parse_args(argv)
-    kinds = ("classical", "learned") if args.detector == "both" else (args.detector,)
+    kinds = ("classical", "refined", "learned") if args.detector == "all" else (args.detector,)
     res = compare(args.scenarios, args.seed, args.seconds, kinds)
     if args.json:
         print(json.dumps(res, indent=2))

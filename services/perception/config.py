@@ -26,7 +26,7 @@ def _pose_source(value: str) -> None:
         raise ValueError(f"one of {', '.join(POSE_SOURCES)}")
 
 
-DETECTORS = ("learned", "classical")
+DETECTORS = ("refined", "learned", "classical")
 
 
 def _detector(value: str) -> None:
@@ -57,14 +57,16 @@ class PerceptionConfig:
     )
     max_range: float = field(default=70.0, metadata=about("detection range from the ego, m", positive))
     detector: str = field(
-        default="classical",
+        default="refined",
         metadata=about(
-            "LiDAR detector: learned (PointPillars-style network, shipped weights) or classical (clustering + L-shape)",
+            "LiDAR detector: refined (the classical boxes re-scored and re-fitted by a point network, shipped weights), "
+            "learned (PointPillars-style network, shipped weights) or classical (clustering + L-shape)",
             validator(_detector),
         ),
     )
     weights: str = field(
-        default="", metadata=about("learned detector weights (.npz + .json beside it; empty: the shipped ones)")
+        default="",
+        metadata=about("the refined or learned detector's weights (.npz + .json beside it; empty: the shipped ones)"),
     )
     confirm_hits: int = field(default=3, metadata=about("detections before a track is output", at_least(1)))
     max_misses: int = field(default=5, metadata=about("sweeps a confirmed track coasts without detection", at_least(0)))

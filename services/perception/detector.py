@@ -58,7 +58,7 @@ import numpy as np
 from scipy import ndimage
 
 from schemas.perception import DetectedObject, Extrinsics
-from services.perception.boxes import inside, suppress
+from services.perception.boxes import bev_iou, inside, suppress
 
 PRIOR = {"vehicle": (4.5, 1.8), "pedestrian": (0.5, 0.5), "cyclist": (1.8, 0.6)}
 """Expected (length, width) per class, m (the simulator's actors; CARLA's are similar)."""
@@ -113,7 +113,10 @@ class DetectorConfig:
     kind: str = "classical"
     weights: str = ""  # learned: .npz path ("" = the shipped services/perception/learned/weights.npz)
     threshold: float = 0.3  # learned: minimum heatmap score of a detection
-    threads: int = 1  # learned: torch CPU threads
+    threads: int = 1  # learned, refined: torch CPU threads
+    # refined (services.perception.refine: the classical boxes re-scored and re-fitted by a point network)
+    refine_weights: str = ""  # .npz path ("" = the shipped services/perception/refine/weights.npz)
+    refine_threshold: float = 0.2  # minimum confidence of a refined detection
 
     def validate(self) -> None:
         if self.max_range <= 0 or self.cell <= 0 or self.angle_step_deg <= 0 or self.min_points < 1:
@@ -124,14 +127,24 @@ class DetectorConfig:
             raise ValueError(f"detector: kind must be one of {', '.join(DETECTORS)}")
         if self.kind == "learned":
             learned(self)  # loads the weights now: a missing or corrupt file fails at start (WeightsError)
+        if self.kind == "refined":
+            refined(self)
 
     @property
     def name(self) -> str:
         """The detector's name in Detections.detector."""
-        return "classical" if self.kind == "classical" else "pillarnet"
+        return {"classical": "classical", "learned": "pillarnet", "refined": "pointnet-refiner"}[self.kind]
 
 
-DETECTORS = ("classical", "learned")
+DETECTORS = ("classical", "learned", "refined")
+
+
+def refined(cfg: DetectorConfig):
+    """The (cached) two-stage detector of `cfg`: classical proposals refined by a point network (torch)."""
+    from services.perception.refine import weights
+    from services.perception.refine.detector import cached
+
+    return cached(cfg.refine_weights or str(weights.DEFAULT), cfg.refine_threshold, cfg.threads)
 
 
 def learned(cfg: DetectorConfig):
@@ -411,10 +424,28 @@ def detect(
     cfg = cfg or DetectorConfig()
     if cfg.kind == "learned":
         return learned(cfg).detect(points, mount, cfg.max_range)
+    if cfg.kind == "refined":
+        return refined(cfg).detect(points, mount, cfg, vertical_resolution, azimuth_resolution)
+    return classical(points, mount, cfg, vertical_resolution, azimuth_resolution)[0]
+
+
+def classical(
+    points: np.ndarray,
+    mount: Extrinsics,
+    cfg: DetectorConfig,
+    vertical_resolution: float = 0.0225,
+    azimuth_resolution: float = 2 * math.pi / 1600,
+    proposals: bool = False,
+) -> tuple[list[DetectedObject], Clusters]:
+    """Steps 1-7 of the module doc: the classical detections and the clustered obstacle points they came
+    from (the refining network of :mod:`services.perception.refine` crops its inputs from those).
+    `proposals`: also the vehicle-sized clusters dropped as "floating" (a roof line over a nearer object:
+    the car behind it, or the car's own roof seen apart from its back), with confidence 0, after the
+    others and only where they overlap none of them (the refiner tells which they are)."""
     cl = cluster(points, mount, cfg)
     m = cl.cluster >= 0
     if not m.any():
-        return []
+        return [], cl
     xyz, cid = cl.xyz[m], cl.cluster[m]
     cid, k = split_walkers(xyz, cid, int(cid.max()) + 1)
     cid, k = split_crowds(xyz, cid, k)
@@ -437,12 +468,12 @@ def detect(
     # Road vehicles are at most ~2.6 m wide: a wider rectangle is a building's corner (its upper part
     # above the rings that reach it far away) or several objects in one cluster.
     keep = (kind != "") & (length <= cfg.max_extent) & ((kind != "vehicle") | (width <= cfg.max_vehicle_width))
-    out = []
+    out, floaters = [], []
     for i in np.flatnonzero(keep):
         kd = str(kind[i])
         L, W, x, y, h = float(length[i]), float(width[i]), float(cx[i]), float(cy[i]), float(zmax[i])
         yw0 = float(yaw[i])
-        if kd == "vehicle" and floating[i]:
+        if kd == "vehicle" and floating[i] and not proposals:
             continue  # a roof line seen apart from its car's back (or an overhang): not an object of its own
         seen = (L, W)
         if kd == "vehicle":
@@ -470,12 +501,28 @@ def detect(
             continue  # grown beyond the range scored and tracked (its near face was just inside)
         conf = confidence(kd, int(count[i]), seen[0], seen[1])
         yw = (yw0 + 0.5 * math.pi) % math.pi - 0.5 * math.pi
-        out.append(
+        float_kd = kd == "vehicle" and floating[i]
+        (floaters if float_kd else out).append(
             DetectedObject(
-                kind=kd, confidence=conf, x=x, y=y, z=0.5 * h, yaw=yw, length=L, width=W, height=h, points=int(count[i])
+                kind=kd,
+                confidence=0.0 if float_kd else conf,
+                x=x,
+                y=y,
+                z=0.5 * h,
+                yaw=yw,
+                length=L,
+                width=W,
+                height=h,
+                points=int(count[i]),
             )
         )
-    return _suppress(out)
+    kept = _suppress(out)
+    boxes = [(d.x, d.y, d.yaw, d.length, d.width) for d in kept]
+    return kept + [
+        f
+        for f in _suppress(floaters)
+        if not any(bev_iou((f.x, f.y, f.yaw, f.length, f.width), b) > 0.0 or inside(f.x, f.y, b) for b in boxes)
+    ], cl
 
 
 def confidence(kind: str, points: int, length: float, width: float) -> float:

@@ -29,11 +29,16 @@ class Timing:
         return self.decode + self.detect + self.track
 
 
+DEFAULT_DETECTOR = "refined"
+"""The detector the closed loop runs by default: the classical boxes re-scored and re-fitted by the point
+network (:mod:`services.perception.refine`; vehicle AP 0.916 vs 0.904 classical on the held-out seed)."""
+
+
 class Perception:
     """Detector + tracker over a stream of sweeps of one session."""
 
     def __init__(self, detector: DetectorConfig | None = None, tracker: TrackerConfig | None = None) -> None:
-        self.detector = detector or DetectorConfig()
+        self.detector = detector or DetectorConfig(kind=DEFAULT_DETECTOR)
         self.detector.validate()
         self.tracker = Tracker(tracker)
         self.timing = Timing()

@@ -108,7 +108,12 @@ class Worker:
     def __init__(self, config: PerceptionConfig, poses: EgoPoses | None = None) -> None:
         self.config = config
         self.core = Perception(  # a learned detector's weights load here: missing or corrupt ones fail at start
-            DetectorConfig(max_range=config.max_range, kind=config.detector, weights=config.weights),
+            DetectorConfig(
+                max_range=config.max_range,
+                kind=config.detector,
+                weights=config.weights if config.detector == "learned" else "",
+                refine_weights=config.weights if config.detector == "refined" else "",
+            ),
             TrackerConfig(confirm_hits=config.confirm_hits, max_misses=config.max_misses),
         )
         self.poses = poses if poses is not None else EgoPoses(config.pose_source)
