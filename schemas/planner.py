@@ -164,6 +164,14 @@ class PlanOptions(Struct, kw_only=True):
     )
     return_candidates: bool = False
     deadline_ms: Annotated[float, M(description="compute budget from receipt, ms")] = 100.0
+    collision_check: Annotated[
+        Literal["full", "lazy"],
+        M(
+            description="full: every candidate checked against every hypothesis; lazy: feasible candidates checked "
+            "in order of cost until the cheapest collision-free one is certain (the same selection; collision "
+            "counts in stats then cover the checked candidates only; ignored with return_candidates)"
+        ),
+    ] = "full"
 
 
 class PlanRequest(Struct, kw_only=True):
@@ -198,6 +206,9 @@ class PlanStats(Struct, kw_only=True):
     stitched: bool = False
     stage_ms: Annotated[dict[str, float], M(description="compute time per planning stage, ms")] = {}
     skipped_offsets: Annotated[int, M(description="lateral offsets not sampled where 1 - kappa d < 0.2")] = 0
+    collision_unchecked: Annotated[
+        int, M(description="feasible candidates a lazy collision check never had to check (0 for a full check)")
+    ] = 0
     lead_id: str | int | None = None
     followers: Annotated[
         list[str], M(description="ids of vehicles behind in the ego's lane, left to keep their gap")

@@ -34,4 +34,11 @@ class PredictionConfig:
     max_input_age_s: float = field(
         default=0.5, metadata=about("tracks older than this (sim time) are not predicted", positive)
     )
+    skip_held_frames: bool = field(
+        default=True,
+        metadata=about(
+            "do not predict the frame after a freshly planned command (the pipeline holds that plan for it and "
+            "reads no predictions); turns itself off when the pipeline plans consecutive frames"
+        ),
+    )
     log_level: LogLevel = field(default="info", metadata=about("log level"))

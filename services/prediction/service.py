@@ -8,6 +8,12 @@ older than `max_input_age_s`); fetches the map from `session_map(sid)`, and publ
 (`source` says which objects) on `session_predictions(sid)` (BLOCK) for the newest frame; bad objects are
 skipped and counted in `skipped`, never a crash. Liveliness token `keys.alive("prediction", instance)`
 once the map is loaded.
+
+With `skip_held_frames` it also subscribes to `session_agent_trajectory(sid)` and does not predict a frame
+whose previous frame got a freshly planned command (status ok, no note): the pipeline holds that plan for the
+next frame (its replan period, 0.1 s, spans two 0.05 s ticks) and reads no predictions for it, as the
+in-process loop predicts only the frames it plans. Should the pipeline plan such a frame after all (a replan
+period of one tick), skipping turns itself off for the session.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ from paas.log import setup_logging
 from schemas import keys
 from schemas.camera import LightObservations
 from schemas.perception import TrackedObjects
-from schemas.session import GroundTruth, ObjectPrediction, PredictionSet
+from schemas.session import AgentCommand, GroundTruth, ObjectPrediction, PredictionSet
 from services.perception.world_view import PerceptionFeed
 from services.prediction.config import SERVICE, PredictionConfig
 from services.prediction.predictor import Predictor
@@ -40,6 +46,32 @@ def prediction_set(
     return PredictionSet(
         session=gt.session, tick=gt.tick, stamp=gt.stamp, source=source, objects=objects, skipped=skipped
     )
+
+
+class HeldFrames:
+    """Which frames the pipeline will hold (and so reads no predictions for), from its commands (pure)."""
+
+    def __init__(self, enabled: bool = True) -> None:
+        self.enabled = enabled
+        self._fresh: dict[int, bool] = {}  # tick -> its command was a fresh plan
+        self.skipped = 0
+
+    def on_command(self, cmd: AgentCommand) -> None:
+        fresh = cmd.status == "ok" and not cmd.note
+        if fresh and self._fresh.get(cmd.tick - 1):  # planned right after a plan: the pipeline replans every frame
+            if self.enabled:
+                log.info("the pipeline plans consecutive frames: predicting every frame")
+            self.enabled = False
+        self._fresh[cmd.tick] = fresh
+        for old in [t for t in self._fresh if t < cmd.tick - 4]:
+            del self._fresh[old]
+
+    def held(self, gt: GroundTruth) -> bool:
+        """True when frame `gt` follows a fresh plan (the pipeline holds it); unknown commands: False."""
+        if self.enabled and self._fresh.get(gt.tick - 1, False):
+            self.skipped += 1
+            return True
+        return False
 
 
 def main(config: PredictionConfig) -> int:
@@ -68,6 +100,7 @@ def main(config: PredictionConfig) -> int:
         feed = PerceptionFeed(max_age_s=config.max_input_age_s, lights=False)
         use_perception = [config.objects_source == "perception"]
         stale = [0]
+        held = HeldFrames(config.skip_held_frames)
         ready = threading.Condition()
 
         def on_gt(gt: GroundTruth) -> None:
@@ -80,7 +113,7 @@ def main(config: PredictionConfig) -> int:
                 with ready:
                     ready.wait_for(lambda: latest[0] is not None or rt.stopping, timeout=0.2)
                     gt, latest[0] = latest[0], None
-                if gt is not None:
+                if gt is not None and not held.held(gt):
                     source = "ground_truth"
                     if use_perception[0]:
                         seen = feed.frame(gt)
@@ -114,10 +147,13 @@ def main(config: PredictionConfig) -> int:
             rt.subscribe(keys.session_light_observations(config.session), LightObservations, on_lights)
             if config.objects_source == "auto" and bus.alive_instances(rt.session, "perception", timeout=1.0):
                 use_perception[0] = True
+        if config.skip_held_frames:
+            rt.subscribe(keys.session_agent_trajectory(config.session), AgentCommand, held.on_command)
         rt.subscribe(keys.session_ground_truth(config.session), GroundTruth, on_gt)
         worker = threading.Thread(target=work, name="prediction-worker", daemon=True)
         worker.start()
         log.info("predicting for session %s, alive at %s", config.session, rt.declare_alive())
         rt.wait()
         worker.join(timeout=2.0)
+        log.info("frames held by the pipeline, not predicted: %d", held.skipped)
     return 0

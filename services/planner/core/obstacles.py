@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from schemas.planner import Obstacle
+from schemas.planner import Obstacle, Prediction
 from services.planner.core.collision import disk_model
 
 
@@ -66,6 +66,40 @@ def _resample(t_grid: np.ndarray, dt: float, xs, ys, yaws, v_fallback: float):
     return x, y, yaw
 
 
+def _resample_many(t_grid: np.ndarray, dt: float, xs, ys, yaws, v_fallback: np.ndarray):
+    """`_resample` of H hypotheses of n samples each at once: (H, K) x, y, yaw, bit for bit the same.
+
+    The sample times dt * arange(n) are common, so the interpolation index and weight of each grid time
+    are computed once (np.interp's own arithmetic: slope * (t - t_j) + f_j, f_j itself where t = t_j).
+    """
+    xs, ys = np.asarray(xs, dtype=float), np.asarray(ys, dtype=float)  # (H, n)
+    yaws = np.unwrap(np.asarray(yaws, dtype=float), axis=1)
+    n = xs.shape[1]
+    tp = dt * np.arange(n)
+    j = np.clip(np.searchsorted(tp, t_grid, side="right") - 1, 0, n - 1)  # tp[j] <= t < tp[j + 1]
+    jn = np.minimum(j + 1, n - 1)
+    exact = (t_grid <= tp[0]) | (t_grid >= tp[-1]) | (tp[j] == t_grid)
+    span = np.where(exact, 1.0, tp[jn] - tp[j])
+    off = t_grid - tp[j]
+
+    def interp(f):
+        out = (f[:, jn] - f[:, j]) / span * off + f[:, j]
+        return np.where(exact, f[:, j], out)
+
+    x, y, yaw = interp(xs), interp(ys), interp(yaws)
+    beyond = t_grid > tp[-1]
+    if np.any(beyond):
+        if n >= 2:
+            vx, vy = (xs[:, -1] - xs[:, -2]) / dt, (ys[:, -1] - ys[:, -2]) / dt
+        else:
+            vx, vy = v_fallback * np.cos(yaws[:, -1]), v_fallback * np.sin(yaws[:, -1])
+        tail = t_grid[beyond] - tp[-1]
+        x[:, beyond] = xs[:, -1:] + vx[:, None] * tail
+        y[:, beyond] = ys[:, -1:] + vy[:, None] * tail
+        yaw[:, beyond] = yaws[:, -1:]
+    return x, y, yaw
+
+
 def build_tracks(
     obstacles: list[Obstacle], t_grid: np.ndarray, *, p_min: float, disks: int, cyclist_margin: float = 0.0
 ) -> Tracks:
@@ -75,33 +109,29 @@ def build_tracks(
     safety margin, params.py); `width` keeps the true box for the corridor and gap rules.
     """
     K = t_grid.size
-    xs, ys, yaws, owner, prob, lens, wids, kinds = [], [], [], [], [], [], [], []
+    owner, prob, lens, wids, kinds = [], [], [], [], []
     cv_rows, cv = [], []
+    # Hypotheses with the same sample spacing and count share one time base: resampled together.
+    groups: dict[tuple[float, int], list[tuple[int, Prediction, float]]] = {}  # -> (row, hypothesis, speed)
     for i, ob in enumerate(obstacles):
         v = 0.0 if ob.kind == "static" else ob.v
         if ob.predictions:
             total = sum(max(p.probability, 0.0) for p in ob.predictions)
             for p in ob.predictions:
                 w = p.probability / total if total > 0 else 1.0 / len(ob.predictions)
-                x, y, yaw = _resample(t_grid, p.dt, p.x, p.y, p.yaw, v)
-                xs.append(x)
-                ys.append(y)
-                yaws.append(yaw)
+                groups.setdefault((float(p.dt), len(p.x)), []).append((len(owner), p, v))
                 owner.append(i)
                 prob.append(w)
         else:  # constant velocity: all such tracks are computed at once below
-            cv_rows.append(len(xs))
+            cv_rows.append(len(owner))
             cv.append((ob.x, ob.y, ob.yaw, v))
-            xs.append(None)
-            ys.append(None)
-            yaws.append(None)
             owner.append(i)
             prob.append(1.0)
-        n_new = len(xs) - len(lens)
+        n_new = len(owner) - len(lens)
         lens += [ob.length] * n_new
         wids += [ob.width] * n_new
         kinds += [ob.kind] * n_new
-    M = len(xs)
+    M = len(owner)
     if M == 0:
         empty = np.zeros((0, K))
         return Tracks(
@@ -140,11 +170,16 @@ def build_tracks(
     spacing = np.where(n_disks > 1, spacing, 1.0)
     prob_a = np.asarray(prob)
     x_a, y_a, yaw_a = (np.empty((M, K)) for _ in range(3))
-    pred_rows = [j for j, q in enumerate(xs) if q is not None]
-    if pred_rows:
-        x_a[pred_rows] = [xs[j] for j in pred_rows]
-        y_a[pred_rows] = [ys[j] for j in pred_rows]
-        yaw_a[pred_rows] = [yaws[j] for j in pred_rows]
+    for (dt, _), members in groups.items():
+        rows = [m[0] for m in members]
+        x_a[rows], y_a[rows], yaw_a[rows] = _resample_many(
+            t_grid,
+            dt,
+            [m[1].x for m in members],
+            [m[1].y for m in members],
+            [m[1].yaw for m in members],
+            np.array([m[2] for m in members], dtype=float),
+        )
     if cv_rows:
         ox, oy, oyaw, ov = np.asarray(cv, dtype=float).T
         x_a[cv_rows] = ox[:, None] + (ov * np.cos(oyaw))[:, None] * t_grid

@@ -7,7 +7,10 @@ One call of `Planner.plan`:
   4. all candidates x time steps at once: Frenet -> Cartesian, kinematic limits, road bounds,
      stop points, lead gap (constraints), 3-disk space-time collision (collision.py; contact with an
      obstacle already inside the ego's envelope at t = 0 is kept while it gets no closer, start_overlap.py), costs;
-  5. the lowest total cost among feasible, collision-free candidates, else a stopping fallback.
+  5. the lowest total cost among feasible, collision-free candidates, else a stopping fallback. With
+     options.collision_check = "lazy" the collision check of step 4 runs after the costs, on the feasible
+     candidates in order of cost, until the cheapest collision-free one is certain (`_collide_lazy`: the
+     same selection, fewer candidates checked).
 """
 
 from __future__ import annotations
@@ -26,6 +29,9 @@ from services.planner.core.collision import disk_model
 from services.planner.core.obstacles import Tracks, build_tracks
 from services.planner.core.params import PlannerParams, StyleParams, style_params
 from services.planner.core.reference_line import STANDSTILL_SPEED, CartesianState, LineCache
+
+LAZY_CHUNK = 48
+"""Candidates per chunk of the lazy collision check (options.collision_check = "lazy")."""
 
 REASON_ORDER = (
     "stop_point",
@@ -381,23 +387,19 @@ class _Context:
             J_d = poly.jerk_integral(c, gT)[inv]
         self._mark("profiles")
         # Every candidate x step at once: trajectories, constraint masks, collisions.
-        r = self._evaluate_all(cand_lon, cand_d, T, (ls, lv, la, lj), lat, stop_s)
+        lazy = req.options.collision_check == "lazy" and not req.options.return_candidates and p.k_risk >= 0.0
+        r = self._evaluate_all(cand_lon, cand_d, T, (ls, lv, la, lj), lat, stop_s, check_collisions=not lazy)
         for k, ms in r.pop("_stage_ms").items():
             self.stats.stage_ms[k] = self.stats.stage_ms.get(k, 0.0) + ms
         rej = r["rej"]
         cands: Candidates = r["cands"]
         s_lon = r["s_lon"]
         x, y, v, a, kappa = cands.x, cands.y, cands.v, cands.a, cands.kappa
-        hits = r["hits"]
         if self.low_speed:
             J_d = r["J_d"]
         self._t_mark = time.perf_counter()
         feasible = ~np.logical_or.reduce([rej[k] for k in REASON_ORDER])
         tr = self.tracks
-        hard_hit = rej["collision"]
-        risk = p.k_risk * (hits[:, ~tr.hard] * tr.probability[~tr.hard]).sum(axis=1) if tr.count else np.zeros(N)
-        valid = feasible & ~hard_hit
-        # Costs (paper eqs. 4, 9, 11) plus progress and risk.
         vk = lon.velocity_keeping[cand_lon]
         dev = lon.deviation[cand_lon]
         c_lat_jerk, c_lon_jerk = sp.k_j * J_d, sp.k_j * J_s
@@ -411,8 +413,20 @@ class _Context:
         c_prog = np.where(vk, 0.0, sp.k_p * np.maximum(v_target - mean_speed, 0.0) ** 2)
         C_d = c_lat_jerk + c_time + c_off
         C_lon = c_lon_jerk + c_time + c_dist + c_speed + c_prog
-        total = sp.k_lat * C_d + sp.k_lon * C_lon + risk
+        base = sp.k_lat * C_d + sp.k_lon * C_lon
         self._mark("costs")
+        if lazy:
+            hits = self._collide_lazy(cands, feasible, base)
+            rej["collision"] = hits[:, tr.hard].any(axis=1) if tr.count else np.zeros(N, dtype=bool)
+            self._mark("collision")
+        else:
+            hits = r["hits"]
+        hard_hit = rej["collision"]
+        risk = p.k_risk * (hits[:, ~tr.hard] * tr.probability[~tr.hard]).sum(axis=1) if tr.count else np.zeros(N)
+        valid = feasible & ~hard_hit
+        if lazy:
+            valid &= self._checked
+        total = base + risk
         # Stats.
         self.stats.feasible = int(np.count_nonzero(feasible))
         self.stats.collision_free = int(np.count_nonzero(valid))
@@ -455,6 +469,44 @@ class _Context:
             candidates=candidates,
         )
 
+    def _collide_lazy(self, cands: Candidates, feasible: np.ndarray, base: np.ndarray) -> np.ndarray:
+        """The collision matrix of the feasible candidates checked in order of cost until the cheapest collision-free
+        one is certain; rows of the others stay False (`self._checked` says which rows were checked).
+
+        Candidates are taken in chunks of LAZY_CHUNK in order of their cost without the risk term (`base`, ties by
+        index); the risk term is >= 0, so once the next unchecked base cost exceeds the best total (base + risk)
+        of a checked collision-free candidate, no unchecked one can be cheaper. The selection is exactly the full
+        check's (same lowest total, same lowest index among equal totals); stats.collision_unchecked counts the
+        feasible candidates never checked.
+        """
+        tr, N = self.tracks, base.size
+        hits = np.zeros((N, tr.count), dtype=bool)
+        self._checked = np.zeros(N, dtype=bool)
+        cand = np.flatnonzero(feasible)
+        if tr.count == 0 or not np.all(np.isfinite(base[cand])):  # nothing to check / no order to trust: check all
+            hits[cand] = self._collide(cands, cand) if cand.size and tr.count else False
+            self._checked[cand] = True
+            return hits
+        order = cand[np.lexsort((cand, base[cand]))]
+        soft = ~tr.hard
+        best_total, best_i = np.inf, -1
+        for start in range(0, order.size, LAZY_CHUNK):
+            if base[order[start]] > best_total:
+                break
+            rows = order[start : start + LAZY_CHUNK]
+            h = self._collide(cands, rows)
+            hits[rows] = h
+            self._checked[rows] = True
+            free = ~h[:, tr.hard].any(axis=1)
+            if not np.any(free):
+                continue
+            total = base[rows] + self.p.k_risk * (h[:, soft] * tr.probability[soft]).sum(axis=1)
+            for i, c in zip(rows[free].tolist(), total[free].tolist(), strict=True):
+                if c < best_total or (c == best_total and i < best_i):
+                    best_total, best_i = c, i
+        self.stats.collision_unchecked = int(np.count_nonzero(feasible & ~self._checked))
+        return hits
+
     def _collisions_per_obstacle(self, hits) -> dict:
         """{"collision:<id>": candidates hitting any hard hypothesis of that obstacle} (tracks are grouped by
         obstacle, in obstacle order)."""
@@ -490,7 +542,7 @@ class _Context:
             stitched=self.stats.stitched,
         )
 
-    def _evaluate_all(self, cand_lon, cand_d, T, lon_eval, lat, stop_s) -> dict:
+    def _evaluate_all(self, cand_lon, cand_d, T, lon_eval, lat, stop_s, check_collisions=True) -> dict:
         """Trajectories, constraint masks and collisions of every candidate, step and obstacle at once.
 
         The (candidates, steps) arrays are float32 with x, y relative to the start position (about
@@ -511,7 +563,7 @@ class _Context:
             d_q, dd_q, ddd_q, dddd_q = (q.astype(f32) for q in (pd, pv_, pa, pj))  # (Q, K)
         frame = self.ref_local.sample_frame(s_l)
         cands = combine(frame, sd_l, sdd_l, d_q, dd_q, ddd_q, cand_lon, cand_lat)
-        x, y, v, a, kappa = cands.x, cands.y, cands.v, cands.a, cands.kappa
+        v, a, kappa = cands.v, cands.a, cands.kappa
         t1 = time.perf_counter()
         n = cand_lon.size
         rej = {}
@@ -534,31 +586,40 @@ class _Context:
             rej["stop_point"] = np.zeros(n, dtype=bool)
         rej["lead_gap"] = self._lead_gap(s_l, sd_l, cand_lon, d_q, cand_lat)
         t2 = time.perf_counter()
-        cos_h, sin_h = cands.cos_h, cands.sin_h
-        ego_cos = cos_h * cands.cos_rel - sin_h * cands.sin_rel
-        ego_sin = sin_h * cands.cos_rel + cos_h * cands.sin_rel
+        out["_stage_ms"] = {"trajectories": (t1 - t0) * 1e3, "constraints": (t2 - t1) * 1e3}
+        out.update(cands=cands, s_lon=s_l, rej=rej)
+        if check_collisions:
+            hits = self._collide(cands, None)
+            rej["collision"] = hits[:, self.tracks.hard].any(axis=1) if self.tracks.count else np.zeros(n, dtype=bool)
+            out["hits"] = hits
+            out["_stage_ms"]["collision"] = (time.perf_counter() - t2) * 1e3
+        return out
+
+    def _collide(self, cands: Candidates, rows: np.ndarray | None) -> np.ndarray:
+        """Collision matrix (rows, tracks) of the candidates `rows` (None: all), start overlaps tolerated.
+
+        Every row is checked on its own (collision.py's filters are sound, its exact test is per pair), so a
+        subset's rows are exactly those of the full matrix."""
+        x, y, v = cands.x, cands.y, cands.v
+        cos_h, sin_h, cos_rel, sin_rel = cands.cos_h, cands.sin_h, cands.cos_rel, cands.sin_rel
+        if rows is not None:
+            x, y, v = x[rows], y[rows], v[rows]
+            cos_h, sin_h, cos_rel, sin_rel = cos_h[rows], sin_h[rows], cos_rel[rows], sin_rel[rows]
+        ego_cos = cos_h * cos_rel - sin_h * sin_rel
+        ego_sin = sin_h * cos_rel + cos_h * sin_rel
         still = v <= STANDSTILL_SPEED
-        rows = np.flatnonzero(still.any(axis=1))
-        if rows.size:
+        sel = np.flatnonzero(still.any(axis=1))
+        if sel.size:
             # At standstill the heading is the last heading of motion, not the direction of motion.
-            yaw = self._fill_standstill_yaw(cands.heading(rows), v[rows])
-            ec, es, m = ego_cos[rows], ego_sin[rows], still[rows]
+            yaw = self._fill_standstill_yaw(cands.heading(sel if rows is None else rows[sel]), v[sel])
+            ec, es, m = ego_cos[sel], ego_sin[sel], still[sel]
             ec[m], es[m] = np.cos(yaw[m]), np.sin(yaw[m])
-            ego_cos[rows], ego_sin[rows] = ec, es
+            ego_cos[sel], ego_sin[sel] = ec, es
+        p = self.p
         hits = collision_check(
             x, y, None, self.ego_offsets, self.ego_radius, self.tracks_local, p.collision_margin, ego_cos, ego_sin
         )
-        hits = self._tolerate_start_overlaps(hits, x, y, ego_cos, ego_sin, self.tracks_local, self.origin)
-        tr = self.tracks
-        rej["collision"] = hits[:, tr.hard].any(axis=1) if tr.count else np.zeros(n, dtype=bool)
-        t3 = time.perf_counter()
-        out.update(cands=cands, s_lon=s_l, hits=hits, rej=rej)
-        out["_stage_ms"] = {
-            "trajectories": (t1 - t0) * 1e3,
-            "constraints": (t2 - t1) * 1e3,
-            "collision": (t3 - t2) * 1e3,
-        }
-        return out
+        return self._tolerate_start_overlaps(hits, x, y, ego_cos, ego_sin, self.tracks_local, self.origin)
 
     def _tolerate_start_overlaps(self, hits, x, y, ego_cos, ego_sin, tracks, origin, report=True):
         """Clear contacts with obstacles already overlapping the ego at t = 0 that never deepen
@@ -584,7 +645,9 @@ class _Context:
             owner = tracks.obstacle[examined]
             owners = np.unique(owner[touching])
             kept = [np.count_nonzero(tolerated[:, owner == o].any(axis=1)) for o in owners]
-            self.stats.start_overlaps = {str(tracks.ids[int(o)]): int(k) for o, k in zip(owners, kept, strict=True)}
+            found = self.stats.start_overlaps  # summed over the chunks of a lazy check
+            for o, k in zip(owners, kept, strict=True):
+                found[str(tracks.ids[int(o)])] = found.get(str(tracks.ids[int(o)]), 0) + int(k)
         return hits
 
     def _lateral_low_speed(self, cand_d, s, sd, sdd, sddd, T):

@@ -15,6 +15,9 @@ come from `perceive` when set, else from the frame). While there is no estimate,
 `perceive` (optional; called once per frame, after `localize`) gives the frame as perception sees it
 (:func:`services.perception.world_view.perceived_frame`: actors from tracks, lights from the camera) or a
 string saying why there is none (stale or missing outputs: the agent brakes, counted `perception_stale`).
+
+Requests ask for the planner's lazy collision check by default (`collision_check`; the same trajectory as the
+full check, fewer candidates checked: planner.py `_collide_lazy`).
 """
 
 from __future__ import annotations
@@ -66,8 +69,10 @@ class PipelineAgent:
         predict: Callable[[GroundTruth], tuple[Mapping[str, Sequence[Prediction]], float] | None] | None = None,
         localize: Callable[[GroundTruth], EgoEstimate | None] | None = None,
         perceive: Callable[[GroundTruth], GroundTruth | str] | None = None,
+        collision_check: str = "lazy",
     ) -> None:
         self.core, self.plan, self.fallback_decel = core, plan, fallback_decel
+        self.collision_check = collision_check  # options.collision_check of every request (lazy: same plan, less work)
         self.predict = predict
         self.localize = localize
         self.perceive = perceive
@@ -168,6 +173,8 @@ class PipelineAgent:
             self.counts["safe_stop"] += 1
             core.observe_reply(None)
             return self._brake(gt, f"{request.reason}: {request.detail}")
+        if request.options.collision_check != self.collision_check:
+            request.options = msgspec.structs.replace(request.options, collision_check=self.collision_check)
         if self.on_request is not None:
             self.on_request(request)
         note = ""
