@@ -15,13 +15,13 @@ Key expressions always come from `schemas.keys`.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import dataclasses
 import hashlib
 import json
 import logging
 import os
-import queue
 import re
 import select
 import signal
@@ -375,6 +375,41 @@ def query_first(
     raise AssertionError("unreachable: raise_for_replies raises without ok replies")
 
 
+class FirstReplyQuerier:
+    """A declared querier on one hot key: `ask(payload)` returns the bytes of the first ok reply.
+
+    The same answers and errors as `query_first` (NoReplyError / QueryTimeoutError /
+    QueryFailedError) with a fixed `timeout`, minus the per-query work of `session.get`
+    (key resolution, routing set-up) and of building a `RawReply` (with its key string) for
+    every reply: measured 0.01-0.03 ms less client CPU per query. For clients that ask one key
+    again and again (the planner client); `undeclare()` when done.
+    """
+
+    def __init__(
+        self, session: zenoh.Session, key: str, *, timeout: float, target: zenoh.QueryTarget | None = None
+    ) -> None:
+        self.key, self.timeout = key, timeout
+        kwargs: dict[str, Any] = {"consolidation": zenoh.ConsolidationMode.NONE, "timeout": timeout}
+        if target is not None:
+            kwargs["target"] = target
+        self._querier = session.declare_querier(key, **kwargs)
+
+    def ask(self, payload: bytes | Any = b"") -> bytes:
+        """Send one query; the first ok reply's payload as soon as it arrives (the rest of the stream is dropped)."""
+        errors = []
+        for reply in self._querier.get(payload=_as_payload(payload)):
+            ok = reply.ok
+            if ok is not None:
+                return _payload_bytes(ok.payload)
+            errors.append(_raw_reply(reply))
+        raise_for_replies(self.key, errors, self.timeout)
+        raise AssertionError("unreachable: raise_for_replies raises without ok replies")
+
+    def undeclare(self) -> None:
+        with contextlib.suppress(Exception):
+            self._querier.undeclare()
+
+
 def query(
     session: zenoh.Session,
     key: str,
@@ -403,8 +438,6 @@ def query(
 
 
 # --------------------------------------------------------------------------- serving
-
-_STOP = object()
 
 
 class ReplicaShard:
@@ -482,14 +515,23 @@ class ReplicaShard:
 
 
 class Served:
-    """A queryable that always replies: `handler(payload) -> reply bytes`, run on worker threads.
+    """A queryable that always replies: `handler(payload) -> reply bytes`, run on this object's threads.
 
-    The Zenoh callback only enqueues the query (Zenoh's threads never block on a
-    handler). A worker replies on the query's own key with the handler's bytes, or
-    with `on_error(exc)` when the handler raises or the queue is full, or with a
-    Zenoh error reply when even `on_error` fails; then it drops the query so the
-    querier's stream ends at once. Declared not `complete`; with a `shard`, several
-    replicas serve the key and exactly one of them answers each query.
+    Replies go on the query's own key: the handler's bytes, or `on_error(exc)` when the handler
+    raises or the request queue is full (`ServiceOverloadedError`), or a Zenoh error reply when
+    even `on_error` fails; then the query is dropped so the querier's stream ends at once.
+    Declared not `complete`; with a `shard`, several replicas serve the key and exactly one of
+    them answers each query.
+
+    No hand-off on the fast path: Zenoh puts queries into the queryable's FIFO channel, and
+    `workers + 1` threads wait on it. The thread that takes a query handles it itself while
+    fewer than `workers` handlers run (an idle service answers on the thread Zenoh woke: no
+    hand-off to a worker, whose wake-up and GIL switch cost 0.07 ms p50 of latency and ~0.15 ms
+    of CPU per query, measured; see docs/planner-performance.md); otherwise it
+    queues the query (up to `queue_size`, answered in order by the threads finishing a handler)
+    or, when the queue is full, answers `on_error(ServiceOverloadedError)` at once. So one
+    thread always waits on the channel, Zenoh's own threads never run a handler, and overload
+    is answered without waiting for a handler to finish.
     """
 
     def __init__(
@@ -511,44 +553,82 @@ class Served:
         self.skipped = 0
         self.handler_errors = 0
         self.rejected = 0
+        self.workers = workers
+        self.queue_size = queue_size
         self._handler = handler
         self._on_error = on_error
-        self._lock = threading.Lock()
-        self._queue: queue.Queue[Any] = queue.Queue(maxsize=queue_size)
+        self._lock = threading.Condition()
+        self._pending: collections.deque[zenoh.Query] = collections.deque()
+        self._active = 0  # threads running a handler (at most `workers`)
+        self._closed = False
+        # Zenoh blocks its receiving thread when this channel is full: far more room than the queue,
+        # since one of our threads always waits on it and moves queries to the queue (or rejects them).
+        channel = zenoh.handlers.FifoChannel(max(256, 4 * queue_size))
+        self._queryable = session.declare_queryable(key, channel, complete=False)
+        self._channel = self._queryable.handler  # recv on the handler, not the queryable: undeclare stays possible
         self._threads = [
-            threading.Thread(target=self._work, name=f"serve-{key}-{i}", daemon=True) for i in range(workers)
+            threading.Thread(target=self._take, name=f"serve-{key}-{i}", daemon=True) for i in range(workers + 1)
         ]
         for thread in self._threads:
             thread.start()
-        self._closed = False
-        self._queryable = session.declare_queryable(key, self._on_query, complete=False)
 
     @property
     def pending(self) -> int:
-        return self._queue.qsize()
+        """Queries waiting in the queue (not counting those being handled)."""
+        with self._lock:
+            return len(self._pending)
 
-    def _on_query(self, q: zenoh.Query) -> None:
+    def _take(self) -> None:
+        """One thread: take queries from the channel until it closes (queryable undeclared, session closed)."""
+        while True:
+            try:
+                q = self._channel.recv()
+            except Exception:  # zenoh.ZError "channel is empty and closed"
+                return
+            try:
+                self._dispatch(q)
+            except Exception:  # never lose the thread: one always has to wait on the channel
+                log.exception("%s: dispatch failed", self.key)
+                with contextlib.suppress(Exception):
+                    q.drop()
+
+    def _dispatch(self, q: zenoh.Query) -> None:
         if self.shard is not None and not self.shard.owns(_payload_bytes(q.payload)):
-            self.skipped += 1  # another replica answers it; dropping ends our part of the stream
-            q.drop()
+            with self._lock:
+                self.skipped += 1
+            q.drop()  # another replica answers it; dropping ends our part of the stream
             return
         with self._lock:
             if self._closed:
                 q.drop()  # shutting down: nothing more is taken; the stream ends without this replica
                 return
-            try:
-                self._queue.put_nowait(q)
+            run = self._active < self.workers
+            if run:
+                self._active += 1  # handled on this thread: no hand-off, no second wake-up
+            elif len(self._pending) < self.queue_size:
+                self._pending.append(q)  # a thread running a handler takes it when it finishes
                 return
-            except queue.Full:
+            else:
                 self.rejected += 1
-        self._answer(q, lambda _: self._on_error(ServiceOverloadedError(f"{self.key}: request queue is full")))
+        if run:
+            self._run(q)
+        else:
+            self._answer(q, self._overloaded)  # at once: this thread goes straight back to the channel
 
-    def _work(self) -> None:
-        while True:
-            q = self._queue.get()
-            if q is _STOP:
-                return
+    def _overloaded(self, _payload: bytes) -> bytes:
+        return self._on_error(ServiceOverloadedError(f"{self.key}: request queue is full"))
+
+    def _run(self, q: zenoh.Query | None) -> None:
+        """Handle `q`, then every queued query, then give the handler slot back."""
+        while q is not None:
             self._answer(q, self._handler)
+            with self._lock:
+                if self._pending:
+                    q = self._pending.popleft()
+                else:
+                    q = None
+                    self._active -= 1
+                    self._lock.notify_all()
 
     def _answer(self, q: zenoh.Query, handler: Callable[[bytes], bytes]) -> None:
         try:
@@ -569,15 +649,17 @@ class Served:
         finally:
             q.drop()
 
-    def close(self, *, undeclare: bool = False) -> None:
-        """Stop taking queries, answer those already queued, stop the workers.
+    def close(self, *, undeclare: bool = False, timeout: float = 10.0) -> None:
+        """Stop taking queries, answer those already queued, wait (up to `timeout` s) for the handlers.
 
         The queryable itself stays declared (queries arriving now are let go
         unanswered) and disappears when the session closes: in zenoh 1.10.2,
         undeclaring a queryable and then closing its session leaves the router
         waiting for a final reply to later queries on that key from sessions that
         queried before, so they end in "Timeout". Pass `undeclare=True` only for a
-        session that stays open.
+        session that stays open. The threads waiting on the channel end when it
+        closes: with `undeclare=True` they are joined here; after the session's
+        close, `join()` them (ServiceRuntime does).
         """
         with self._lock:
             if self._closed:
@@ -588,10 +670,23 @@ class Served:
                 self._queryable.undeclare()
         if self.shard is not None:
             self.shard.close()
-        for _ in self._threads:
-            self._queue.put(_STOP)  # behind every query already queued: those get answered first
+        with self._lock:
+            self._lock.wait_for(lambda: self._active == 0 and not self._pending, timeout=timeout)
+        if undeclare:
+            self.join(timeout)
+
+    def join(self, timeout: float = 5.0) -> bool:
+        """Wait until the threads have left the channel (closed by undeclare or the session's close).
+
+        Call it after closing the session and before the process exits: a daemon thread that wakes
+        in Zenoh's code while the interpreter finalizes is ended by a forced unwind that aborts the
+        process (SIGABRT instead of exit 0). False if one is still waiting at `timeout` s.
+        """
+        deadline = time.monotonic() + timeout
         for thread in self._threads:
-            thread.join(timeout=10.0)
+            if thread is not threading.current_thread():
+                thread.join(max(0.0, deadline - time.monotonic()))
+        return not any(thread.is_alive() for thread in self._threads)
 
 
 def serve(
@@ -765,15 +860,18 @@ class ServiceRuntime:
             self._token = None
             if any(served.shard is not None for served in self._served):
                 time.sleep(self.leave_grace)  # the other replicas take over meanwhile
-        for served in self._served:
+        served_list, self._served = self._served, []
+        for served in served_list:
             served.close()
-        self._served.clear()
         for item in self._undeclarables:
             with contextlib.suppress(Exception):
                 item.undeclare()
         self._undeclarables.clear()
         if self._own_session and self._session is not None and not self._session.is_closed():
             self._session.close()
+            for served in served_list:  # their threads leave the closed channel before the interpreter exits
+                if not served.join(5.0):
+                    log.warning("%s: serving threads still waiting after the session closed", served.key)
         self._restore_signals()
         for fd in (self._wake_r, self._wake_w):
             with contextlib.suppress(OSError):

@@ -5,8 +5,9 @@ moving along the lanes, one oncoming; 7 lateral offsets x 6 horizons x 9 speeds 
 keeping plus the other active modes; 50 steps of 0.1 s; every candidate fully checked against every
 obstacle at every step) with 0, 10 and 50 obstacles, and a dense grid of about 1,500 candidates;
 the 10-obstacle scene also cold (the reference line built every cycle, as for a client whose path
-changes every cycle; the other rows reuse the cached line of their repeated request). Then the round trip of real queries through a Python router to a planner process, minus the
-planner's own compute time.
+changes every cycle; the other rows reuse the cached line of their repeated request). Then the round trip of real
+queries through a Python router to a planner process, minus the planner's own compute time (`--round-trip-only`:
+just that part; see docs/planner-performance.md).
 """
 
 from __future__ import annotations
@@ -128,7 +129,9 @@ def bench_round_trip(queries: int) -> dict:
         "round_trip_p50_ms": round(percentile(rtt, 50), 3),
         "round_trip_p99_ms": round(percentile(rtt, 99), 3),
         "compute_p50_ms": round(percentile(compute, 50), 3),
+        "overhead_p10_ms": round(percentile(overhead, 10), 3),
         "overhead_p50_ms": round(percentile(overhead, 50), 3),
+        "overhead_p90_ms": round(percentile(overhead, 90), 3),
         "overhead_p99_ms": round(percentile(overhead, 99), 3),
         "client_encode_p50_ms": round(percentile(enc, 50), 3),
         "client_decode_p50_ms": round(percentile(dec, 50), 3),
@@ -137,9 +140,25 @@ def bench_round_trip(queries: int) -> dict:
 
 
 def print_table(result: dict, out=sys.stdout) -> None:
-    print(
-        f"PaaS planner benchmark - CPU: {result['cpu']} ({result['cores']} cores), {result['cycles']} cycles", file=out
-    )
+    cycles = f", {result['cycles']} cycles" if result.get("core") else ""
+    print(f"PaaS planner benchmark - CPU: {result['cpu']} ({result['cores']} cores){cycles}", file=out)
+    if result.get("core"):
+        print_core(result, out)
+    rt = result.get("round_trip")
+    if rt:
+        print(
+            f"Zenoh round trip ({rt['queries']} queries via a Python router): p50 {rt['round_trip_p50_ms']:.2f} ms,"
+            f" p99 {rt['round_trip_p99_ms']:.2f} ms; overhead (round trip - compute) p50 {rt['overhead_p50_ms']:.2f}"
+            f" ms (p10 {rt['overhead_p10_ms']:.2f}, p90 {rt['overhead_p90_ms']:.2f}), p99 {rt['overhead_p99_ms']:.2f}"
+            f" ms (client encode {rt['client_encode_p50_ms']:.3f} ms, decode {rt['client_decode_p50_ms']:.3f} ms;"
+            f" {rt['request_bytes']} B request, {rt['reply_bytes']} B reply; load average"
+            f" {rt['load_average_1min']:.1f}); compute = receipt to plan, request decode included, reply encode"
+            " (~0.04 ms) not",
+            file=out,
+        )
+
+
+def print_core(result: dict, out=sys.stdout) -> None:
     head = (
         f"{'scene':<30}{'cands':>6}  {'per mode':<28}{'median ms':>10}{'p95 ms':>8}{'p95/med':>8}{'cand/ms':>9}"
         f"{'min ms':>8}{'cpu ms':>8}"
@@ -160,16 +179,6 @@ def print_table(result: dict, out=sys.stdout) -> None:
         " cpu ms = median process CPU time per cycle",
         file=out,
     )
-    rt = result.get("round_trip")
-    if rt:
-        print(
-            f"Zenoh round trip ({rt['queries']} queries via a Python router): p50 {rt['round_trip_p50_ms']:.2f} ms,"
-            f" p99 {rt['round_trip_p99_ms']:.2f} ms; overhead (round trip - compute) p50 {rt['overhead_p50_ms']:.2f}"
-            f" ms, p99 {rt['overhead_p99_ms']:.2f} ms (client encode {rt['client_encode_p50_ms']:.3f} ms, decode"
-            f" {rt['client_decode_p50_ms']:.3f} ms; {rt['request_bytes']} B request, {rt['reply_bytes']} B reply;"
-            f" load average {rt['load_average_1min']:.1f}); compute = receipt to plan, request decode included",
-            file=out,
-        )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -177,10 +186,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print machine-readable JSON instead of the table")
     ap.add_argument("--cycles", type=int, default=200, help="planning cycles per row (default 200)")
     ap.add_argument("--queries", type=int, default=300, help="round-trip queries (default 300)")
-    ap.add_argument("--no-round-trip", action="store_true", help="skip the Zenoh round-trip measurement")
+    only = ap.add_mutually_exclusive_group()
+    only.add_argument("--no-round-trip", action="store_true", help="skip the Zenoh round-trip measurement")
+    only.add_argument("--round-trip-only", action="store_true", help="only the Zenoh round-trip measurement")
     args = ap.parse_args(argv)
     tune_allocator()
-    result = {"cpu": cpu_model(), "cores": os.cpu_count(), "cycles": args.cycles, "core": bench_core(args.cycles)}
+    result = {"cpu": cpu_model(), "cores": os.cpu_count(), "cycles": args.cycles}
+    result["core"] = [] if args.round_trip_only else bench_core(args.cycles)
     if not args.no_round_trip:
         result["round_trip"] = bench_round_trip(args.queries)
     if args.json:

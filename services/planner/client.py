@@ -50,20 +50,23 @@ class PlannerClient:
             except zenoh.ZError as exc:
                 raise PlannerUnavailable(f"cannot reach a router: {exc}") from exc
         self.session = session
+        # one declared querier for the plan key: less client work per query than session.get (paas.bus)
+        self._querier = bus.FirstReplyQuerier(session, keys.PLANNER_PLAN, timeout=timeout)
 
     def plan_raw(self, payload: bytes, timeout: float | None = None) -> bytes:
         """Send request bytes as they are; returns the reply bytes of the first replica that answered."""
         timeout = self.timeout if timeout is None else timeout
         try:
             # the first ok reply, without waiting for the rest of the stream (replicas that let it go)
-            reply = bus.query_first(self.session, keys.PLANNER_PLAN, payload, timeout=timeout)
+            if timeout == self._querier.timeout:
+                return self._querier.ask(payload)
+            return bus.query_first(self.session, keys.PLANNER_PLAN, payload, timeout=timeout).payload
         except bus.NoReplyError as exc:
             raise PlannerUnavailable(f"no planner serves {keys.PLANNER_PLAN}") from exc
         except bus.QueryTimeoutError as exc:
             raise PlannerTimeout(f"no planner reply within {timeout:g} s") from exc
         except bus.QueryFailedError as exc:
             raise PlannerError(str(exc)) from exc
-        return reply.payload
 
     def plan(self, request: PlanRequest | Mapping[str, Any], timeout: float | None = None) -> PlanReply:
         """Send one request (a PlanRequest, or a dict in the wire layout) and return the decoded reply."""
@@ -75,6 +78,8 @@ class PlannerClient:
             raise PlannerError(f"undecodable reply: {exc}") from exc
 
     def close(self) -> None:
+        if not self.session.is_closed():
+            self._querier.undeclare()
         if self._own and not self.session.is_closed():
             self.session.close()
 
