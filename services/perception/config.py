@@ -57,7 +57,7 @@ class PerceptionConfig:
     )
     max_range: float = field(default=70.0, metadata=about("detection range from the ego, m", positive))
     detector: str = field(
-        default="refined",
+        default="classical",
         metadata=about(
             "LiDAR detector: refined (the classical boxes re-scored and re-fitted by a point network, shipped weights), "
             "learned (PointPillars-style network, shipped weights) or classical (clustering + L-shape)",

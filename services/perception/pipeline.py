@@ -29,9 +29,11 @@ class Timing:
         return self.decode + self.detect + self.track
 
 
-DEFAULT_DETECTOR = "refined"
-"""The detector the closed loop runs by default: the classical boxes re-scored and re-fitted by the point
-network (:mod:`services.perception.refine`; vehicle AP 0.916 vs 0.904 classical on the held-out seed)."""
+DEFAULT_DETECTOR = "classical"
+"""The detector the closed loop runs by default. The two-stage detector (`refined`,
+:mod:`services.perception.refine`) scores higher AP on the held-out seed (vehicles 0.915 vs 0.903) but
+drove the suite with one vehicle collision (cut_in seed 2) where the classical one has none, so it is
+opt-in (`detector: refined`) until that is understood (docs/perception.md)."""
 
 
 class Perception:

@@ -19,7 +19,7 @@ thread and works on the newest frame only (older ones waiting are dropped and co
 sweep never delays a light state. A frame that does not decode is counted by the subscriber; a bad sweep
 or image (wrong points, corrupt JPEG, wrong size), or one with no pose, is answered with `status: "error"`
 messages (`invalid_value`) and counted; the service keeps running. `latency` of the published messages is
-the wall time from the frame's arrival to its answer. Missing or corrupt weights (learned LiDAR detector,
+the wall time from the frame's arrival to its answer. Missing or corrupt weights (refined or learned LiDAR detector,
 traffic-light classifier) fail at start with the file's path. Liveliness token
 `keys.alive("perception", instance)` once every enabled input is subscribed.
 """

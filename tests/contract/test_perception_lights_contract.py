@@ -194,3 +194,20 @@ def test_missing_light_weights_fail_at_start_with_the_path(tmp_path):
     )
     assert done.returncode == 1
     assert f"{missing}.npz" in done.stdout + done.stderr and "missing" in done.stdout + done.stderr
+
+
+@pytest.mark.contract
+@pytest.mark.timeout(60)
+def test_missing_refiner_weights_fail_at_start_with_the_path(tmp_path):
+    missing = tmp_path / "refiner.npz"
+    cmd = paas_command("perception", "--session", "s1", "--connect", "tcp/127.0.0.1:9", "--no-camera")
+    done = subprocess.run(
+        cmd,
+        env=child_env({"PAAS_PERCEPTION_DETECTOR": "refined", "PAAS_PERCEPTION_WEIGHTS": str(missing)}),
+        capture_output=True,
+        text=True,
+        timeout=50,
+    )
+    assert done.returncode == 1
+    out = done.stdout + done.stderr
+    assert str(missing) in out and "not found" in out and "refine.train" in out
