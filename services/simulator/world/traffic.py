@@ -43,6 +43,15 @@ Junction rule (the documented contract, kept simple so that it is robust):
    vehicle ahead, so the rule cannot deadlock except behind a blocked exit.
 4. The corridor check is the safety net behind it: a vehicle brakes for any body in its path; when
    two vehicles see each other, the one that sees the other nearer (it is ahead) goes on.
+5. Deadlock breaker: an occupant is waited for while it moves (it will pass the conflict point), but
+   a candidate standing at its line (front within 4 m, below 0.3 m/s) that only standing occupants
+   hold stops waiting for them after 2 s of that mutual standstill and enters, the corridor check
+   guarding it against their bodies. An occupant may stand for reasons the rule does not see (the
+   ego, a left turner in the box, yielding to this very vehicle; a car waiting on a body in its
+   path): as a driver at the line does after a moment, it then takes the free path past it.
+   Moving occupants still block, so the breaker gives way again as soon as the occupant moves on,
+   and so does one queued behind a standing leader (it moves off with its queue; entering past it
+   would only fill the box).
 
 Lane changes (random drivers, ``lane_changes=True``; :mod:`~services.simulator.world.lane_change`):
 every 0.5 s each driver on a lane with a same-direction neighbour weighs MOBIL (Kesting, Treiber,
@@ -100,6 +109,9 @@ K = 8
 INF = math.inf
 _HARD_STOP = 6.0
 _EMERGENCY = 9.0
+STANDING_V = 0.3  # m/s: an occupant slower than this stands (junction deadlock breaker, rule 5)
+AT_LINE = 4.0  # m: a candidate's front this near its junction entry waits at the line
+DEADLOCK_S = 2.0  # s of mutual standstill after which a waiting candidate no longer yields to standing occupants
 
 
 @dataclass(frozen=True)
@@ -311,6 +323,7 @@ class Traffic:
         self.clear_lane = np.full(n, -1, dtype=np.int64)
         self.stop_done_lane = np.full(n, -1, dtype=np.int64)
         self.stop_timer = np.zeros(n)
+        self.stall = np.zeros(n)  # s a candidate has stood at its line held only by standing occupants
         # Routes.
         self.queue: list[list[int]] = [list(sp.route) for sp in specs]
         self.R = np.full((n, K), -1, dtype=np.int64)
@@ -546,16 +559,21 @@ class Traffic:
         oc_len = L[oi]
         oc_id = oi
         oc_clearing = clearing[oi] & ~on_conn[oi]
+        # Standing occupants the deadlock breaker may pass (rule 5): not one queued behind a standing leader.
+        queued = (lead_gap < self.s0 + 2.0) & (lead_v < STANDING_V)
+        oc_still = (v < STANDING_V)[oi] & ~queued[oi]
         if ego_conn or ego_commit:
             oc_lane = np.append(oc_lane, ego.lane if ego_conn else ego.entry_lane)
             oc_prog = np.append(oc_prog, ego.s if ego_conn else -ego.entry_dist)
             oc_len = np.append(oc_len, ego.length)
             oc_id = np.append(oc_id, -1)
             oc_clearing = np.append(oc_clearing, False)
+            oc_still = np.append(oc_still, ego.v < STANDING_V)
         ci = net.conn_of[e_lane]
         permitted = exit_ok.copy()
         blocker = np.full(n, -2, dtype=np.int64)
         cand = np.nonzero(candidate & ~held)[0]
+        stalled = np.zeros(n, dtype=bool)
         if len(cand) and len(oc_id):
             cc = ci[cand][:, None]
             oc = net.conn_of[oc_lane][None, :]
@@ -564,8 +582,15 @@ class Traffic:
             conf &= ~(oc_clearing[None, :] & clearing[cand][:, None] & (oc_id[None, :] > cand[:, None]))
             cleared = (oc_prog - 0.5 * oc_len)[None, :] > net.clear[cc, oc]
             block = conf & ~cleared
+            # Deadlock breaker (rule 5): a candidate standing at its line, held only by occupants that stand
+            # too, stops waiting for the standing ones after DEADLOCK_S of that mutual standstill.
+            still = oc_still[None, :]
+            at_line = (v[cand] < STANDING_V) & (front[cand] < AT_LINE)
+            stalled[cand] = at_line & block.any(axis=1) & ~(block & ~still).any(axis=1)
+            block &= ~((self.stall[cand] >= DEADLOCK_S)[:, None] & still)
             permitted[cand] &= ~block.any(axis=1)
             blocker[cand] = np.where(block.any(axis=1), oc_id[np.argmax(block, axis=1)], blocker[cand])
+        self.stall = np.where(stalled | ((self.stall >= DEADLOCK_S) & candidate & ~held), self.stall + dt, 0.0)
         ai = np.nonzero(approacher)[0]
         a_lane, a_score, a_id = entry_lane[ai], score[ai], ai
         ego_app = ego.entry_lane >= 0 and ego_moving and not ego_commit and ego_front < max(30.0, 4.0 * ego.v)
