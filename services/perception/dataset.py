@@ -26,6 +26,23 @@ from pathlib import Path
 import numpy as np
 
 CLASS_ID = {"vehicle": 0, "pedestrian": 1, "cyclist": 2}
+TRAINING_SCENARIOS = (
+    "junction_pedestrians",
+    "merge_dense_traffic",
+    "pedestrian_behind_parked_car",
+    "red_light_queue",
+    "jaywalker",
+    "cut_in",
+    "slow_crossing_pedestrian",
+    "long_route_mixed",
+    "oncoming_left_turn",
+    "unprotected_left_turn",
+    "right_turn_nearby_vehicle",
+    "red_light_runner",
+    "static_obstacle",
+    "stop_sign",
+)
+"""The scenarios the learned detectors train on (each scenario's seed 1, the benchmark's, is never used)."""
 
 
 def frames(name: str, seed: int | None, seconds: float, every: int = 1, max_range: float = 70.0):
@@ -90,6 +107,20 @@ def write_run(path: Path, name: str, seed: int | None, seconds: float, every: in
         mount=np.array([m.x, m.y, m.z, m.yaw]),
     )
     return len(stamps)
+
+
+def run_files(data: Path, scenarios: Sequence[str], seeds: Sequence[int], seconds: float, every: int) -> list[Path]:
+    """The run files of every (scenario, seed) in `data`, generating any missing one first."""
+    data.mkdir(parents=True, exist_ok=True)
+    out = []
+    for name in scenarios:
+        for seed in seeds:
+            path = data / f"{name}-seed{seed}.npz"
+            if not path.is_file():
+                print(f"generating {path}", flush=True)
+                write_run(path, name, seed, seconds, every)
+            out.append(path)
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -28,27 +28,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from services.perception.dataset import TRAINING_SCENARIOS, run_files
 from services.perception.learned import weights
 from services.perception.learned.model import ModelConfig, PillarNet, collate
 from services.perception.learned.pillars import Grid, voxelise
 from services.perception.learned.targets import Targets, encode, loss
 
-SCENARIOS = (
-    "junction_pedestrians",
-    "merge_dense_traffic",
-    "pedestrian_behind_parked_car",
-    "red_light_queue",
-    "jaywalker",
-    "cut_in",
-    "slow_crossing_pedestrian",
-    "long_route_mixed",
-    "oncoming_left_turn",
-    "unprotected_left_turn",
-    "right_turn_nearby_vehicle",
-    "red_light_runner",
-    "static_obstacle",
-    "stop_sign",
-)
+SCENARIOS = TRAINING_SCENARIOS
 SEEDS = (2, 3)
 
 
@@ -125,18 +111,7 @@ def step(model: PillarNet, opt: torch.optim.Optimizer, frames: list[Frame], grid
 
 def dataset(data: Path, scenarios: Sequence[str], seeds: Sequence[int], seconds: float, every: int) -> list[Frame]:
     """All training frames, generating any missing run file first."""
-    from services.perception.dataset import write_run
-
-    data.mkdir(parents=True, exist_ok=True)
-    frames: list[Frame] = []
-    for name in scenarios:
-        for seed in seeds:
-            path = data / f"{name}-seed{seed}.npz"
-            if not path.is_file():
-                print(f"generating {path}", flush=True)
-                write_run(path, name, seed, seconds, every)
-            frames += read_run(path)
-    return frames
+    return [f for path in run_files(data, scenarios, seeds, seconds, every) for f in read_run(path)]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

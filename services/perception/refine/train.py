@@ -28,28 +28,13 @@ import torch
 
 from schemas.perception import Extrinsics
 from services.perception.boxes import bev_iou
+from services.perception.dataset import TRAINING_SCENARIOS, run_files
 from services.perception.refine import weights
 from services.perception.refine.crops import apply_delta, crops, mirror, proposal_array
 from services.perception.refine.model import Refiner, RefinerConfig
 from services.perception.refine.targets import match
 
-SCENARIOS = (
-    "junction_pedestrians",
-    "merge_dense_traffic",
-    "pedestrian_behind_parked_car",
-    "red_light_queue",
-    "jaywalker",
-    "cut_in",
-    "slow_crossing_pedestrian",
-    "long_route_mixed",
-    "oncoming_left_turn",
-    "unprotected_left_turn",
-    "right_turn_nearby_vehicle",
-    "red_light_runner",
-    "static_obstacle",
-    "stop_sign",
-    "cyclist_ahead",
-)
+SCENARIOS = (*TRAINING_SCENARIOS, "cyclist_ahead")
 SEEDS = (2, 3, 4, 5)
 
 
@@ -106,22 +91,6 @@ def cached_samples(data: Path, paths: Sequence[Path]) -> dict[str, np.ndarray]:
             return {k: d[k] for k in d.files}
     out = samples(paths)
     np.savez(path, allow_pickle=False, **out)
-    return out
-
-
-def dataset_files(data: Path, scenarios: Sequence[str], seeds: Sequence[int], seconds: float, every: int) -> list[Path]:
-    """The run files of (scenario, seed), generating any missing one first."""
-    from services.perception.dataset import write_run
-
-    data.mkdir(parents=True, exist_ok=True)
-    out = []
-    for name in scenarios:
-        for seed in seeds:
-            path = data / f"{name}-seed{seed}.npz"
-            if not path.is_file():
-                print(f"generating {path}", flush=True)
-                write_run(path, name, seed, seconds, every)
-            out.append(path)
     return out
 
 
@@ -213,7 +182,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("warning: seed 1 is the benchmark's held-out seed", flush=True)
     torch.set_num_threads(args.threads)
     t0 = time.perf_counter()
-    files = dataset_files(args.data, args.scenarios, args.seeds, args.seconds, args.every)
+    files = run_files(args.data, args.scenarios, args.seeds, args.seconds, args.every)
     data = cached_samples(args.data, files)
     counts = np.bincount(data["label"], minlength=4)
     print(f"{len(data['label'])} proposals from {len(files)} runs (background, vehicle, pedestrian, cyclist: "
