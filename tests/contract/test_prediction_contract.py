@@ -3,16 +3,15 @@
 from __future__ import annotations
 
 import math
-import queue
 
 import msgpack
 import pytest
 
 from paas import bus
-from paas.launcher import ServiceProcess, paas_command, running_services
-from paas.maps.towns import maps_dir, town_path
+from paas.maps.towns import maps_dir
 from schemas import keys
-from schemas.session import Actor, EgoTruth, GroundTruth, MapReply
+from schemas.session import Actor, EgoTruth, GroundTruth
+from tests.support.prediction import prediction_on_town01
 
 SID = "pred-contract"
 
@@ -25,33 +24,15 @@ def test_ground_truth_in_predictions_out(town):
         ln for ln in road_map.lanes.values() if ln.type == "driving" and ln.distance[-1] > 40.0 and not ln.in_junction
     )
     x, y, h = float(lane.x[5]), float(lane.y[5]), float(lane.heading[5])
-    xodr = town_path("Town01").read_text()
-    with running_services(planners=0) as stack:
-        s = stack.session
-        map_reply = bus.encode(MapReply(town="Town01", xodr=xodr))
-        served = bus.serve(s, keys.session_map(SID), lambda _p: map_reply, lambda e: map_reply)
-        got: queue.Queue = queue.Queue()
-        sub = s.declare_subscriber(keys.session_predictions(SID), lambda sample: got.put(sample.payload.to_bytes()))
-        proc = ServiceProcess(
-            "prediction",
-            paas_command("prediction", "--session", SID, "--connect", stack.endpoint, "--instance", "pred-1"),
-        )
-        try:
-            stack.watch.wait_for(keys.alive("prediction", "pred-1"), timeout=30.0, proc=proc)
-            actors = [
-                Actor(id="car", kind="vehicle", x=x, y=y, yaw=h, v=8.0),
-                Actor(id="walker", kind="pedestrian", x=x + 5.0, y=y + 5.0, yaw=0.0, v=1.2, length=0.5, width=0.5),
-                Actor(id="broken", kind="vehicle", x=math.nan, y=0.0, yaw=0.0, v=1.0),
-            ]
-            gt = GroundTruth(
-                session=SID, tick=3, stamp=0.15, ego=EgoTruth(x=x - 30.0, y=y, yaw=h, v=0.0), actors=actors
-            )
-            bus.publish(s, keys.session_ground_truth(SID), gt, block=True)
-            msg = msgpack.unpackb(got.get(timeout=15.0), raw=False)
-        finally:
-            proc.stop()
-            sub.undeclare()
-            served.close(undeclare=True)
+    with prediction_on_town01(SID, "pred-1") as (s, got):
+        actors = [
+            Actor(id="car", kind="vehicle", x=x, y=y, yaw=h, v=8.0),
+            Actor(id="walker", kind="pedestrian", x=x + 5.0, y=y + 5.0, yaw=0.0, v=1.2, length=0.5, width=0.5),
+            Actor(id="broken", kind="vehicle", x=math.nan, y=0.0, yaw=0.0, v=1.0),
+        ]
+        gt = GroundTruth(session=SID, tick=3, stamp=0.15, ego=EgoTruth(x=x - 30.0, y=y, yaw=h, v=0.0), actors=actors)
+        bus.publish(s, keys.session_ground_truth(SID), gt, block=True)
+        msg = msgpack.unpackb(got.get(timeout=15.0), raw=False)
     assert msg["version"] == 1 and msg["tick"] == 3 and msg["stamp"] == pytest.approx(0.15)
     by_id = {o["id"]: o for o in msg["objects"]}
     assert set(by_id) == {"car", "walker"}, "the NaN object is skipped, not predicted"

@@ -2,18 +2,17 @@
 
 from __future__ import annotations
 
-import queue
 import time
 
 import msgpack
 import pytest
 
 from paas import bus
-from paas.launcher import ServiceProcess, paas_command, running_services
-from paas.maps.towns import maps_dir, town_path
+from paas.maps.towns import maps_dir
 from schemas import keys
 from schemas.planner import Trajectory
-from schemas.session import Actor, AgentCommand, EgoTruth, GroundTruth, MapReply
+from schemas.session import Actor, AgentCommand, EgoTruth, GroundTruth
+from tests.support.prediction import prediction_on_town01
 
 SID = "pred-held"
 TRAJ = Trajectory(t=[0.0], x=[0.0], y=[0.0], yaw=[0.0], v=[0.0], a=[0.0], kappa=[0.0])
@@ -26,17 +25,7 @@ def test_the_frame_after_a_fresh_plan_is_not_predicted(town):
     road_map = town("Town01")
     lane = next(ln for ln in road_map.lanes.values() if ln.type == "driving" and not ln.in_junction)
     x, y, h = float(lane.x[0]), float(lane.y[0]), float(lane.heading[0])
-    xodr = town_path("Town01").read_text()
-    with running_services(planners=0) as stack:
-        s = stack.session
-        map_reply = bus.encode(MapReply(town="Town01", xodr=xodr))
-        served = bus.serve(s, keys.session_map(SID), lambda _p: map_reply, lambda e: map_reply)
-        got: queue.Queue = queue.Queue()
-        sub = s.declare_subscriber(keys.session_predictions(SID), lambda sample: got.put(sample.payload.to_bytes()))
-        proc = ServiceProcess(
-            "prediction",
-            paas_command("prediction", "--session", SID, "--connect", stack.endpoint, "--instance", "pred-h"),
-        )
+    with prediction_on_town01(SID, "pred-h") as (s, got):
 
         def frame(tick: int) -> None:
             actors = [Actor(id="car", kind="vehicle", x=x, y=y, yaw=h, v=8.0)]
@@ -48,20 +37,14 @@ def test_the_frame_after_a_fresh_plan_is_not_predicted(town):
             bus.publish(s, keys.session_agent_trajectory(SID), cmd, block=True)
             time.sleep(0.3)  # delivered before the next frame (in lockstep the simulator steps in between)
 
-        try:
-            stack.watch.wait_for(keys.alive("prediction", "pred-h"), timeout=30.0, proc=proc)
-            frame(0)
-            ticks = [msgpack.unpackb(got.get(timeout=15.0), raw=False)["tick"]]
-            command(0)  # a fresh plan for tick 0: the pipeline holds it for tick 1
-            frame(1)
-            command(1, note="held until the next replan")
-            frame(2)  # planned again: predicted
-            ticks.append(msgpack.unpackb(got.get(timeout=15.0), raw=False)["tick"])
-            time.sleep(0.5)
-            while not got.empty():
-                ticks.append(msgpack.unpackb(got.get_nowait(), raw=False)["tick"])
-        finally:
-            proc.stop()
-            sub.undeclare()
-            served.close(undeclare=True)
+        frame(0)
+        ticks = [msgpack.unpackb(got.get(timeout=15.0), raw=False)["tick"]]
+        command(0)  # a fresh plan for tick 0: the pipeline holds it for tick 1
+        frame(1)
+        command(1, note="held until the next replan")
+        frame(2)  # planned again: predicted
+        ticks.append(msgpack.unpackb(got.get(timeout=15.0), raw=False)["tick"])
+        time.sleep(0.5)
+        while not got.empty():
+            ticks.append(msgpack.unpackb(got.get_nowait(), raw=False)["tick"])
     assert ticks == [0, 2]
