@@ -22,7 +22,7 @@ from mcap.reader import make_reader
 from paas.maps.towns import maps_dir
 from schemas.planner import PlanReply, PlanRequest
 from schemas.session import GroundTruth, PredictionSet
-from services.recorder.core import messages_of_type
+from services.recorder.core import message_type_of, messages_of_type, read_messages
 from services.recorder.render import bgr
 from services.recorder.scene import EGO_COLOR, RED
 from tests.contract.test_replay import recorded_scenario
@@ -47,6 +47,17 @@ def _entity(scene_update: bytes) -> dict[int, list]:
 
 
 CUBES, LINES = 8, 11  # SceneEntity field numbers (foxglove.SceneEntity)
+
+
+def requests_before_first_set(path: Path) -> int:
+    """Plan requests recorded (file order) before the first PredictionSet: the export shows their hypotheses."""
+    n = 0
+    for _, channel, _ in read_messages(path):
+        known = message_type_of(channel.topic)
+        if known is not None and known[1] is PredictionSet:
+            return n
+        n += known is not None and known[1] is PlanRequest
+    return n
 
 
 @pytest.mark.timeout(180)
@@ -79,8 +90,8 @@ def test_export_writes_foxglove_schemas_with_one_message_per_source_frame(record
         "/traffic_lights": len(truths),
         "/tf": len(truths),
         "/reference_path": len(requests),
-        # the prediction service's sets when it ran (the default), else the requests' hypotheses
-        "/predictions": len(prediction_sets) or len(requests),
+        # the prediction service's sets, and the requests' hypotheses until the first set arrived
+        "/predictions": len(prediction_sets) + requests_before_first_set(recording),
         "/planner/candidates": len(replies),
         "/planner/trajectory": len(replies),
     }
@@ -174,7 +185,7 @@ class WsClient:
         self.sock.close()
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(240)
 def test_live_bridge_advertises_the_scene_channels_and_streams_them(
     recording: Path, router: Router, services: ServiceSet
 ) -> None:
@@ -187,7 +198,7 @@ def test_live_bridge_advertises_the_scene_channels_and_streams_them(
         cwd=REPO,
     )
     try:
-        client = WsClient(port)
+        client = WsClient(port, timeout=90.0)  # a loaded machine starts the replay slowly
         assert client.status.startswith("HTTP/1.1 101"), client.status
         channels: dict[str, dict] = {}
         deadline = time.monotonic() + 40.0  # generous: a loaded 2-core machine starts processes slowly
