@@ -109,6 +109,15 @@ def write_run(path: Path, name: str, seed: int | None, seconds: float, every: in
     return len(stamps)
 
 
+def add_training_data_args(p: argparse.ArgumentParser, scenarios: Sequence[str], seeds: Sequence[int]) -> None:
+    """The trainers' data options: --data (the run-file cache), --scenarios, --seeds, --seconds, --every."""
+    p.add_argument("--data", type=Path, default=Path("/tmp/paas-lidar-dataset"), help="dataset folder (cache)")
+    p.add_argument("--scenarios", nargs="+", default=list(scenarios))
+    p.add_argument("--seeds", type=int, nargs="+", default=list(seeds))
+    p.add_argument("--seconds", type=float, default=20.0, help="sim seconds per run")
+    p.add_argument("--every", type=int, default=3, help="keep every N-th sweep")
+
+
 def run_files(data: Path, scenarios: Sequence[str], seeds: Sequence[int], seconds: float, every: int) -> list[Path]:
     """The run files of every (scenario, seed) in `data`, generating any missing one first."""
     data.mkdir(parents=True, exist_ok=True)

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from services.perception.dataset import TRAINING_SCENARIOS, run_files
+from services.perception.dataset import TRAINING_SCENARIOS, add_training_data_args, run_files
 from services.perception.learned import weights
 from services.perception.learned.model import ModelConfig, PillarNet, collate
 from services.perception.learned.pillars import Grid, voxelise
@@ -117,11 +117,7 @@ def dataset(data: Path, scenarios: Sequence[str], seeds: Sequence[int], seconds:
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m services.perception.learned.train", description=__doc__,
                                 formatter_class=argparse.RawTextHelpFormatter)  # fmt: skip
-    p.add_argument("--data", type=Path, default=Path("/tmp/paas-lidar-dataset"), help="dataset folder (cache)")
-    p.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
-    p.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS))
-    p.add_argument("--seconds", type=float, default=20.0, help="sim seconds per run")
-    p.add_argument("--every", type=int, default=3, help="keep every N-th sweep")
+    add_training_data_args(p, SCENARIOS, SEEDS)
     p.add_argument("--steps", type=int, default=3000)
     p.add_argument("--window", type=float, default=32.0, help="half side of the random training windows, m")
     p.add_argument("--batch", type=int, default=4)

@@ -28,7 +28,7 @@ import torch
 
 from schemas.perception import Extrinsics
 from services.perception.boxes import bev_iou
-from services.perception.dataset import TRAINING_SCENARIOS, run_files
+from services.perception.dataset import TRAINING_SCENARIOS, add_training_data_args, run_files
 from services.perception.refine import weights
 from services.perception.refine.crops import apply_delta, crops, mirror, proposal_array
 from services.perception.refine.model import Refiner, RefinerConfig
@@ -165,11 +165,7 @@ def train(data: dict[str, np.ndarray], epochs: int, batch: int, lr: float, reg_w
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m services.perception.refine.train", description=__doc__,
                                 formatter_class=argparse.RawTextHelpFormatter)  # fmt: skip
-    p.add_argument("--data", type=Path, default=Path("/tmp/paas-lidar-dataset"), help="dataset folder (cache)")
-    p.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
-    p.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS))
-    p.add_argument("--seconds", type=float, default=20.0, help="sim seconds per run")
-    p.add_argument("--every", type=int, default=3, help="keep every N-th sweep")
+    add_training_data_args(p, SCENARIOS, SEEDS)
     p.add_argument("--epochs", type=int, default=16)
     p.add_argument("--batch", type=int, default=256)
     p.add_argument("--lr", type=float, default=2e-3)
