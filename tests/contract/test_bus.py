@@ -14,7 +14,7 @@ import pytest
 from paas import bus
 from schemas import keys
 from schemas.common import Struct
-from tests.support.wire import ask
+from tests.support.wire import GatedHandler, ask
 
 pytestmark = pytest.mark.contract
 
@@ -74,13 +74,8 @@ def test_serve_sends_error_reply_when_on_error_fails_too(router):
 
 def test_full_queue_is_answered_with_overloaded_error(router):
     key = keys.session("bus", "slow")
-    started, release = threading.Event(), threading.Event()
-
-    def slow(payload: bytes) -> bytes:
-        started.set()
-        release.wait(10)
-        return b"done:" + payload
-
+    slow = GatedHandler()
+    started, release = slow.started, slow.release
     served = bus.serve(router.session, key, slow, lambda e: type(e).__name__.encode(), queue_size=1)
     try:
         first = router.session.get(key, payload=b"1", timeout=10)

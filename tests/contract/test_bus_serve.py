@@ -13,7 +13,7 @@ import pytest
 
 from paas import bus
 from schemas import keys
-from tests.support.wire import ask
+from tests.support.wire import GatedHandler, ask
 
 pytestmark = [pytest.mark.contract, pytest.mark.timeout(60)]
 
@@ -57,14 +57,8 @@ def test_idle_service_answers_on_one_of_its_own_threads_without_queueing(router)
 
 def test_busy_service_queues_in_arrival_order_then_answers_overloaded_at_once(router):
     key = keys.session("bus", "busy")
-    order: list[bytes] = []
-    started, release = threading.Event(), threading.Event()
-
-    def slow(payload: bytes) -> bytes:
-        order.append(payload)
-        started.set()
-        release.wait(10)
-        return b"done:" + payload
+    slow = GatedHandler()
+    order, started, release = slow.calls, slow.started, slow.release
 
     served = bus.serve(router.session, key, slow, lambda e: type(e).__name__.encode(), queue_size=3)
     try:
@@ -145,13 +139,8 @@ def test_a_burst_gets_exactly_one_reply_per_query_and_the_service_keeps_serving(
 
 def test_close_answers_the_queued_queries_lets_later_ones_go_and_ends_the_threads(router):
     key = keys.session("bus", "closing")
-    started, release = threading.Event(), threading.Event()
-
-    def slow(payload: bytes) -> bytes:
-        started.set()
-        release.wait(10)
-        return b"done:" + payload
-
+    slow = GatedHandler()
+    started, release = slow.started, slow.release
     served = bus.serve(router.session, key, slow, lambda e: b"overloaded")
     closer = threading.Thread(target=served.close, kwargs={"undeclare": True})
     try:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import threading
 from typing import Any
 
 import msgpack
@@ -45,3 +46,18 @@ def ask(session: zenoh.Session, payload: bytes, *, key: str = keys.PLANNER_PLAN,
 def pack(value: Any) -> bytes:
     """msgpack bytes by the plain msgpack package (floats as float64, NaN/inf allowed)."""
     return msgpack.packb(value, use_bin_type=True)
+
+
+class GatedHandler:
+    """A queryable handler that blocks until `release` is set: `started` once a call is running, `calls` the
+    payloads in the order the handler saw them; it answers b"done:" + payload (for queueing tests)."""
+
+    def __init__(self) -> None:
+        self.started, self.release = threading.Event(), threading.Event()
+        self.calls: list[bytes] = []
+
+    def __call__(self, payload: bytes) -> bytes:
+        self.calls.append(payload)
+        self.started.set()
+        self.release.wait(10)
+        return b"done:" + payload
