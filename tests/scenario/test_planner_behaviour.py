@@ -227,3 +227,28 @@ def test_approaches_a_far_stop_from_rest(planner):
     assert all(rep.status == "ok" for q, rep in hist if stop - (q.ego.x + 2.25) > 0.3 or q.ego.v > 0.5)
     front = hist[-1][0].ego.x + 2.25
     assert 5.0 + 2.25 + 23.0 - 2.5 < front <= 5.0 + 2.25 + 23.0 + 0.05, "it drove up to the stop and held there"
+
+
+def _closest_side_gap(hist, vid: str) -> float:
+    """Smallest side gap (m) between the ego and vehicle `vid` while they overlap along x (both boxes along +x)."""
+    gaps = [np.inf]
+    for req, _ in hist:
+        (b,) = (o for o in req.obstacles if o.id == vid)
+        if abs(req.ego.x - b.x) < 0.5 * (req.ego.length + b.length):
+            gaps.append(abs(req.ego.y - b.y) - 0.5 * (req.ego.width + b.width))
+    return min(gaps)
+
+
+@pytest.mark.parametrize("ahead", [9.0, 12.0])
+def test_keeps_a_side_gap_to_a_car_cutting_in(planner, ahead):
+    """A car 0.7 m into the ego's lane at 13 m/s, the ego at 15 m/s, the lane to the right free (cut_in on
+    Town04): without the moving-vehicle margin the ego squeezes past it half a lane over at a 0.2-0.65 m side
+    gap, which is what the cutter hits; with it the gap is at least 0.65 m and 0.45 m wider."""
+    cutter = vehicle(PATH_X, PATH_Y, 5.0 + ahead, 0.7, 13.0, "cutter")
+    scene = straight_request(v=15.0, obstacles=[cutter], left=1.75, right=-5.25, desired_speed=15.0)
+    plain = _closest_side_gap(rollout(Planner(PlannerParams(vehicle_margin=0.0)), scene, steps=60), "cutter")
+    assert plain < 0.66
+    hist = rollout(planner, scene, steps=60)
+    assert all(rep.status == "ok" for _, rep in hist)
+    gap = _closest_side_gap(hist, "cutter")
+    assert gap >= 0.65 and gap >= plain + 0.45

@@ -8,6 +8,8 @@ Tracks at least `p_min` likely are hard constraints; the others only add a risk 
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -100,16 +102,39 @@ def _resample_many(t_grid: np.ndarray, dt: float, xs, ys, yaws, v_fallback: np.n
     return x, y, yaw
 
 
+def side_margins(
+    obstacles: list[Obstacle], ego_yaw: float, *, cyclist: float, vehicle: float, vehicle_speed: float
+) -> list[float]:
+    """Lateral safety margin per obstacle (m, each side; the values and reasons are in params.py): `cyclist`
+    for cyclists; `vehicle` for vehicles moving the ego's way (heading within 45 deg of `ego_yaw`, rad) at
+    `vehicle_speed` (m/s) or faster; none for the rest (oncoming, slow, parked, pedestrians, static)."""
+    out = []
+    for ob in obstacles:
+        if ob.kind == "cyclist":
+            out.append(cyclist)
+        elif ob.kind == "vehicle" and ob.v >= vehicle_speed and math.cos(ob.yaw - ego_yaw) > math.cos(math.pi / 4):
+            out.append(vehicle)
+        else:
+            out.append(0.0)
+    return out
+
+
 def build_tracks(
-    obstacles: list[Obstacle], t_grid: np.ndarray, *, p_min: float, disks: int, cyclist_margin: float = 0.0
+    obstacles: list[Obstacle],
+    t_grid: np.ndarray,
+    *,
+    p_min: float,
+    disks: int,
+    side_margins: Sequence[float] | None = None,
 ) -> Tracks:
     """Resample every obstacle's hypotheses (or its constant-velocity motion) onto t_grid.
 
-    The disks of a cyclist are fitted to its box widened by `cyclist_margin` (m) on each side (a lateral
-    safety margin, params.py); `width` keeps the true box for the corridor and gap rules.
+    The disks of obstacle i are fitted to its box widened by `side_margins[i]` (m) on each side (lateral
+    safety margins, chosen by the planner from params.py); `width` keeps the true box for the corridor and
+    gap rules.
     """
     K = t_grid.size
-    owner, prob, lens, wids, kinds = [], [], [], [], []
+    owner, prob, lens, wids, kinds, margins = [], [], [], [], [], []
     cv_rows, cv = [], []
     # Hypotheses with the same sample spacing and count share one time base: resampled together.
     groups: dict[tuple[float, int], list[tuple[int, Prediction, float]]] = {}  # -> (row, hypothesis, speed)
@@ -130,6 +155,7 @@ def build_tracks(
         n_new = len(owner) - len(lens)
         lens += [ob.length] * n_new
         wids += [ob.width] * n_new
+        margins += [float(side_margins[i]) if side_margins is not None else 0.0] * n_new
         kinds += [ob.kind] * n_new
     M = len(owner)
     if M == 0:
@@ -159,7 +185,7 @@ def build_tracks(
     n_disks = np.where(kinds_a == "pedestrian", 1, disks)
     offsets = np.full((M, int(n_disks.max())), np.nan)
     radius = np.empty(M)
-    disk_wids = np.where(kinds_a == "cyclist", wids_a + 2.0 * cyclist_margin, wids_a) if cyclist_margin else wids_a
+    disk_wids = wids_a + 2.0 * np.asarray(margins)
     for k in np.unique(n_disks):
         sel = n_disks == k
         off, r = disk_model(lens_a[sel], disk_wids[sel], int(k), pedestrian=(k == 1))

@@ -26,7 +26,7 @@ from services.planner.core import polynomials as poly
 from services.planner.core.candidates import Candidates, combine
 from services.planner.core.collision import check as collision_check
 from services.planner.core.collision import disk_model
-from services.planner.core.obstacles import Tracks, build_tracks
+from services.planner.core.obstacles import Tracks, build_tracks, side_margins
 from services.planner.core.params import PlannerParams, StyleParams, style_params
 from services.planner.core.reference_line import STANDSTILL_SPEED, CartesianState, LineCache
 
@@ -124,7 +124,19 @@ class _Context:
         self.stats.stitched = stitched
         self._mark("reference_line")
         self.low_speed = start.v < p.low_speed
-        self.tracks = build_tracks(req.obstacles, self.t, p_min=p.p_min, disks=p.disks, cyclist_margin=p.cyclist_margin)
+        self.tracks = build_tracks(
+            req.obstacles,
+            self.t,
+            p_min=p.p_min,
+            disks=p.disks,
+            side_margins=side_margins(
+                req.obstacles,
+                start.yaw,
+                cyclist=p.cyclist_margin,
+                vehicle=p.vehicle_margin,
+                vehicle_speed=p.vehicle_margin_speed,
+            ),
+        )
         self._project_tracks()
         if p.ignore_followers:
             self.tracks = self._without_followers(self.tracks)

@@ -6,6 +6,8 @@ set of equivalence_requests.py: every mode, fallbacks, stitching, low speed, hyp
 arrays, several styles. Status, mode, every count in the stats (candidates, feasible,
 collision-free, rejections per reason and per obstacle) must match exactly; costs and the chosen
 trajectory to float32 round-off (the hot path has always been float32 about the start position).
+Behaviour added since (the lateral margin to moving vehicles) is switched off here: this test is
+about the optimisations, the behaviour tests cover the rest.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import json
 import numpy as np
 import pytest
 
+from services.planner.core.params import PlannerParams
 from services.planner.core.planner import Planner
 from tests.unit.planner.equivalence_requests import GOLDEN, requests, summarise
 
@@ -29,7 +32,7 @@ def test_the_request_set_is_the_recorded_one():
 
 @pytest.mark.parametrize("cached", [False, True], ids=["cold", "warm"])
 def test_replies_match_the_recorded_replies(cached):
-    planner = Planner()
+    planner = Planner(PlannerParams(vehicle_margin=0.0))
     for name, req in CASES:
         if cached:
             planner.plan(req)  # second call reuses the cached reference line

@@ -17,7 +17,7 @@ import pytest
 from schemas.planner import Obstacle, PlanOptions, PlanRequest
 from services.planner.core import start_overlap
 from services.planner.core.collision import check, disk_model
-from services.planner.core.obstacles import build_tracks
+from services.planner.core.obstacles import build_tracks, side_margins
 from services.planner.core.params import PlannerParams
 from services.planner.core.planner import Planner
 from services.planner.scenarios import straight_request, vehicle
@@ -235,15 +235,31 @@ def test_cyclist_passed_at_0_6_m_is_rejected_at_1_5_m_accepted():
     assert wide.status == "ok" and "collision:cyc" not in wide.stats.rejected
 
 
-def test_cyclist_margin_widens_only_the_disks():
+def test_side_margins_widen_only_the_disks():
     cyc = vehicle(PX, PY, 15.0, -1.5, 3.0, "cyc", kind="cyclist", length=1.8, width=0.7)
     car = vehicle(PX, PY, 30.0, -1.5, 3.0, "car")
     plain = build_tracks([cyc, car], T, p_min=0.1, disks=3)
-    wide = build_tracks([cyc, car], T, p_min=0.1, disks=3, cyclist_margin=0.75)
+    wide = build_tracks([cyc, car], T, p_min=0.1, disks=3, side_margins=[0.75, 0.0])
     np.testing.assert_allclose(wide.disk_radius[0], np.sqrt((0.7 + 1.5) ** 2 / 4 + (1.8 / 6) ** 2))
     assert wide.disk_radius[1] == plain.disk_radius[1]
     np.testing.assert_array_equal(wide.width, plain.width)  # the corridor and gap rules keep the true box
     np.testing.assert_array_equal(wide.disk_offsets, plain.disk_offsets)
+
+
+def test_margins_go_to_cyclists_and_same_way_moving_vehicles_only():
+    """The margins the planner gives (params.py): cyclists; vehicles at 2 m/s or more heading within 45 deg of
+    the ego; not oncoming, slow or parked vehicles, pedestrians or static obstacles."""
+    obs = [
+        vehicle(PX, PY, 15.0, -1.5, 3.0, "cyc", kind="cyclist", length=1.8, width=0.7),
+        vehicle(PX, PY, 30.0, 3.5, 13.0, "same_way"),
+        vehicle(PX, PY, 30.0, 3.5, 13.0, "oncoming", oncoming=True),
+        vehicle(PX, PY, 40.0, -3.0, 1.0, "creeping"),
+        vehicle(PX, PY, 50.0, -3.0, 0.0, "parked"),
+        vehicle(PX, PY, 60.0, 5.0, 1.4, "ped", kind="pedestrian", length=0.5, width=0.5),
+    ]
+    got = side_margins(obs, 0.0, cyclist=0.75, vehicle=0.5, vehicle_speed=2.0)
+    assert got == [0.75, 0.5, 0.0, 0.0, 0.0, 0.0]
+    assert side_margins(obs, np.pi, cyclist=0.75, vehicle=0.5, vehicle_speed=2.0)[1:3] == [0.0, 0.5]
 
 
 def test_recorded_perception_request_stuck_beside_a_merged_box_moves_off():
