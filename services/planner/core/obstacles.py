@@ -103,16 +103,30 @@ def _resample_many(t_grid: np.ndarray, dt: float, xs, ys, yaws, v_fallback: np.n
 
 
 def side_margins(
-    obstacles: list[Obstacle], ego_yaw: float, *, cyclist: float, vehicle: float, vehicle_speed: float
+    obstacles: list[Obstacle],
+    ego: tuple[float, float, float],
+    *,
+    cyclist: float,
+    vehicle: float,
+    vehicle_speed: float,
 ) -> list[float]:
     """Lateral safety margin per obstacle (m, each side; the values and reasons are in params.py): `cyclist`
-    for cyclists; `vehicle` for vehicles moving the ego's way (heading within 45 deg of `ego_yaw`, rad) at
-    `vehicle_speed` (m/s) or faster; none for the rest (oncoming, slow, parked, pedestrians, static)."""
+    for cyclists; `vehicle` for vehicles ahead of the ego (centre past the ego's centre) moving its way
+    (heading within 45 deg) at `vehicle_speed` (m/s) or faster; none for the rest (oncoming, slow, parked,
+    pedestrians, static, and vehicles the ego has drawn level with: widening one beside or behind it only
+    turns a pass in a curve into an emergency stop in front of it). `ego` = (x, y, yaw) (m, m, rad)."""
+    ex, ey, eyaw = ego
+    c, s = math.cos(eyaw), math.sin(eyaw)
     out = []
     for ob in obstacles:
         if ob.kind == "cyclist":
             out.append(cyclist)
-        elif ob.kind == "vehicle" and ob.v >= vehicle_speed and math.cos(ob.yaw - ego_yaw) > math.cos(math.pi / 4):
+        elif (
+            ob.kind == "vehicle"
+            and ob.v >= vehicle_speed
+            and math.cos(ob.yaw - eyaw) > math.cos(math.pi / 4)
+            and (ob.x - ex) * c + (ob.y - ey) * s > 0.0
+        ):
             out.append(vehicle)
         else:
             out.append(0.0)

@@ -112,8 +112,9 @@ class PlannerParams:
     # 1.26 m instead of 0.58 m (R_ego + R_cyc + collision_margin - half widths, disk centres abreast); traffic
     # codes ask 1.5 m when passing cyclists in town (German StVO 5(4)). Not in the paper (extension).
     cyclist_margin: float = 0.75
-    # Lateral clearance to vehicles moving the ego's way (heading within 45 deg, at vehicle_margin_speed or
-    # faster), the same widening: abreast, a 4.5 x 1.8 m pair then keeps a side gap of 1.16 m instead of 0.74 m.
+    # Lateral clearance to vehicles ahead moving the ego's way (centre past the ego's, heading within 45 deg, at
+    # vehicle_margin_speed or faster; obstacles.side_margins), the same widening: abreast, a 4.5 x 1.8 m pair
+    # then keeps a side gap of 1.16 m instead of 0.74 m (3-disk radii 1.17 + 1.59 + collision_margin).
     # Passing such a vehicle half a lane over (a sub-lane "nudge") at a 0.5 m gap is what a cutting-in car
     # hits; Apollo-style planners never nudge moving vehicles at all. Not in the paper (extension).
     vehicle_margin: float = 0.5

@@ -131,7 +131,7 @@ class _Context:
             disks=p.disks,
             side_margins=side_margins(
                 req.obstacles,
-                start.yaw,
+                (start.x, start.y, start.yaw),
                 cyclist=p.cyclist_margin,
                 vehicle=p.vehicle_margin,
                 vehicle_speed=p.vehicle_margin_speed,

@@ -257,9 +257,10 @@ def test_margins_go_to_cyclists_and_same_way_moving_vehicles_only():
         vehicle(PX, PY, 50.0, -3.0, 0.0, "parked"),
         vehicle(PX, PY, 60.0, 5.0, 1.4, "ped", kind="pedestrian", length=0.5, width=0.5),
     ]
-    got = side_margins(obs, 0.0, cyclist=0.75, vehicle=0.5, vehicle_speed=2.0)
+    got = side_margins(obs, (0.0, 0.0, 0.0), cyclist=0.75, vehicle=0.5, vehicle_speed=2.0)
     assert got == [0.75, 0.5, 0.0, 0.0, 0.0, 0.0]
-    assert side_margins(obs, np.pi, cyclist=0.75, vehicle=0.5, vehicle_speed=2.0)[1:3] == [0.0, 0.5]
+    assert side_margins(obs, (200.0, 0.0, np.pi), cyclist=0.75, vehicle=0.5, vehicle_speed=2.0)[1:3] == [0.0, 0.5]
+    assert side_margins(obs, (31.0, 0.0, 0.0), cyclist=0.75, vehicle=0.5, vehicle_speed=2.0)[1] == 0.0, "drawn level"
 
 
 def test_recorded_perception_request_stuck_beside_a_merged_box_moves_off():
