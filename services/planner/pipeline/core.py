@@ -513,6 +513,9 @@ class _RouteModel:
         self.band_left = 0.5 * self.width
         self.band_right = -0.5 * self.width
         self.opposite = np.zeros(n)  # width of the oncoming lane left of a single-lane band (0: none)
+        # route-lateral offset of the centre of the nearest same-direction lane to the left / right (nan: none)
+        self.beside_left = np.full(n, np.nan)
+        self.beside_right = np.full(n, np.nan)
         for name, a, b in self.runs:
             key = LaneKey.parse(name) if name else None
             lane = self.map.lanes.get(key) if key is not None else None
@@ -533,6 +536,10 @@ class _RouteModel:
             self.own_width[sl] = w
             self.band_left[sl] = c + 0.5 * w + extra_left
             self.band_right[sl] = c - 0.5 * w - extra_right
+            if lefts:
+                self.beside_left[sl] = c + 0.5 * w + 0.5 * _width_at(lefts[0], road_s)
+            if rights:
+                self.beside_right[sl] = c - 0.5 * w - 0.5 * _width_at(rights[0], road_s)
             if (
                 not lefts
                 and not rights  # with a same-direction lane beside, passing needs no oncoming lane
@@ -871,8 +878,26 @@ class PipelineCore:
             style=cfg.style,
             previous_trajectory=previous,
             target_lane=target,
-            options=PlanOptions(horizon=cfg.horizon_s, deadline_ms=cfg.deadline_ms),
+            options=PlanOptions(
+                horizon=cfg.horizon_s, deadline_ms=cfg.deadline_ms, lateral_offsets=self._lateral_offsets(s_e, off)
+            ),
         )
+
+    def _lateral_offsets(self, s_e: float, off: np.ndarray) -> list[float]:
+        """The planner's terminal offsets (m from the reference path): the schema's default grid, its outermost
+        values moved onto the centres of the same-direction lanes beside the ego's where there are such (a
+        lane width apart, 3-4 m, not the grid's 3 m: a pass or a lane change ends centred in that lane, not
+        half a metre towards the car it passes, nor short of a whole-lane shift from standstill)."""
+        m = self.model
+        grid = list(PlanOptions().lateral_offsets)
+        at = min(max(s_e, 0.0), m.length)
+        o = float(np.interp(at, m.s, off))
+        for side, centres in ((1, m.beside_left), (-1, m.beside_right)):
+            c = float(np.interp(at, m.s, centres))  # nan where no lane is beside (nan spreads)
+            if math.isfinite(c) and 2.0 <= side * (c - o) <= 6.0:
+                outer = max(grid) if side > 0 else min(grid)
+                grid[grid.index(outer)] = round(c - o, 2)
+        return sorted(grid)
 
     # -- ego on the route --------------------------------------------------------------------
     def _locate(self, ego: EgoTruth) -> float | None:

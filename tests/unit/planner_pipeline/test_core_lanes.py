@@ -142,3 +142,22 @@ def test_two_lane_road_never_opens_the_oncoming_lane(town10):
     assert core.explain["passing"] is None
     np.testing.assert_allclose(req.road.left, 1.75, atol=0.05)  # lane -2 to the right is the way round
     assert min(req.road.right) < -5.0
+
+
+@pytest.mark.parametrize(("key", "outer"), [(INNER, [-3.5, 3.0]), (OUTER, [-3.0, 3.5])])
+def test_outer_lateral_offsets_sit_on_the_lane_beside(town10, key, outer):
+    """The planner's terminal offsets: the default grid, its outermost values moved onto the centre of the
+    same-direction lane beside (3.5 m on Town10HD road 1), so a pass or a lane change ends centred there."""
+    route = _route(town10, key, key)
+    req = PipelineCore(town10, route).step(sc.frame(sc.ego_at(route, 20.0)))
+    d = req.options.lateral_offsets
+    assert [d[0], d[-1]] == pytest.approx(outer, abs=0.05)
+    assert d[1:-1] == [-2.0, -1.0, 0.0, 1.0, 2.0]
+
+
+def test_lateral_offsets_during_a_lane_change_are_relative_to_the_reference(town10, change_route):
+    """While the reference still follows the lane being left, the lane beside is the target: 3.5 m over."""
+    core = PipelineCore(town10, change_route)
+    req = core.step(sc.frame(_on_lane(town10, INNER, 10.0)))
+    assert core.explain["target_lane"] is not None
+    assert min(req.options.lateral_offsets) == pytest.approx(-3.5, abs=0.05)
