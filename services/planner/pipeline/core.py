@@ -87,6 +87,8 @@ from schemas.session import Actor, AgentCommand, EgoTruth, GroundTruth, Route, T
 
 DEFAULT_LANE_WIDTH = 3.5  # m, where neither the route nor the map gives one
 MIN_BOUND = 0.1  # m, smallest |road bound| sent (the planner wants left > 0 > right)
+SIDE_LANE_MIN_W = 1.0  # m, a band wider than the ego's lane by less than this has no lane beside
+RUN_FOREVER = 1e9  # m, the run of a lane beside that never ends along the route
 STOP_BEHIND_TOLERANCE = 1.0  # m, a stop this far behind the front bumper still holds (as in the planner)
 GOAL_OVERSHOOT_M = 1.0  # m, the goal stop lies this far past the route end plus half the ego length
 LIGHT_STOPS = {"red": "red_light", "yellow": "yellow_light"}
@@ -218,6 +220,15 @@ class CoreConfig:
         default=10.0, metadata=about("ego farther from the route -> safe stop, m", positive)
     )
     fallback_decel: float = field(default=4.0, metadata=about("deceleration of the braking fallback, m/s^2", positive))
+    side_lane_min_run_m: float = field(
+        default=30.0,
+        metadata=about(
+            "a same-direction lane beside the ego's is drivable only where it runs on at least this far along the "
+            "route (not into its end: a turn lane at a junction, a lane that stops), unless the route changes into it "
+            "or the ego is in it; 0 offers every lane beside, m",
+            at_least(0.0),
+        ),
+    )
     lane_change_deadline_m: float | None = field(
         default=0.0,
         metadata=about(
@@ -370,6 +381,17 @@ def _side_lanes(road_map: RoadMap, key: LaneKey, lane: MapLane, direction: int):
             found.append(other)
             continue
         return found, other
+
+
+def _run_ahead(s: np.ndarray, present: np.ndarray) -> np.ndarray:
+    """Per point: the arc length from it to the first point at or after it where `present` is False (m; RUN_FOREVER
+    when it never is)."""
+    ends = np.flatnonzero(~present)
+    k = np.searchsorted(ends, np.arange(s.size))
+    out = np.full(s.size, RUN_FOREVER)
+    has = k < ends.size
+    out[has] = s[ends[k[has]]] - s[has]
+    return out
 
 
 def _width_at(lane: MapLane, road_s: np.ndarray) -> np.ndarray:
@@ -550,6 +572,11 @@ class _RouteModel:
                 and not lane.in_junction
             ):
                 self.opposite[sl] = _width_at(stop_left, road_s)
+        # how far each point's lane beside runs on along the route (m; the side config's side_lane_min_run_m)
+        self.side_run_left = _run_ahead(self.s, self.band_left - (self.centre + 0.5 * self.own_width) > SIDE_LANE_MIN_W)
+        self.side_run_right = _run_ahead(
+            self.s, (self.centre - 0.5 * self.own_width) - self.band_right > SIDE_LANE_MIN_W
+        )
 
     # -- lane changes ----------------------------------------------------------------------
     def _changes(self) -> list[_Change]:
@@ -829,7 +856,9 @@ class PipelineCore:
         ahead = max(cfg.path_min_ahead_m, v * cfg.horizon_s * cfg.path_time_factor + cfg.path_margin_m)
         s_to = s_e + ahead
         s_front = s_e + 0.5 * ego.length
-        ps, px, py, left, right = self._reference(s_e - cfg.path_behind_m, s_to, off)
+        target = self._target_lane(s_e)
+        trim = self._trimmed_sides(s_e, d_e, off, target)
+        ps, px, py, left, right = self._reference(s_e - cfg.path_behind_m, s_to, off, trim=trim)
 
         self._update_standing(gt)
         stops = self._stops(gt, light_states, s_e, s_front, s_to, off)
@@ -837,9 +866,8 @@ class PipelineCore:
         if passing is not None:
             # the reference swings round the blocker; the opposite lane is drivable up to the pass's end
             ps, px, py, left, right = self._reference(
-                s_e - cfg.path_behind_m, s_to, off + self._nudge(), pass_reach=self._pass.reach
+                s_e - cfg.path_behind_m, s_to, off + self._nudge(), pass_reach=self._pass.reach, trim=trim
             )
-        target = self._target_lane(s_e)
         limit = float(np.interp(s_e, m.s, m.speed_limit)) if m.speed_limit.size else math.nan
         desired = min(limit, cfg.speed_cap) if math.isfinite(limit) and limit > 0 else cfg.speed_cap
         obstacles, predicted = self._obstacles(gt, predictions, predictions_stamp)
@@ -964,10 +992,36 @@ class PipelineCore:
         return TargetLane(d=d, width=min(max(width, 0.5), 10.0))
 
     # -- reference path and bounds ------------------------------------------------------------
-    def _reference(self, s_from: float, s_to: float, off: np.ndarray, pass_reach: float | None = None):
+    def _trimmed_sides(self, s_e: float, d_e: float, off: np.ndarray, target: TargetLane | None) -> tuple[bool, bool]:
+        """(left, right): whether the lane beside on that side is held to `side_lane_min_run_m` (see _reference):
+        not the side the route changes to, nor the side the ego is in (it must be able to drive out of it)."""
+        m = self.model
+        if self.config.side_lane_min_run_m <= 0:
+            return False, False
+        o = float(np.interp(s_e, m.s, off))
+        c = float(np.interp(s_e, m.s, m.centre)) - o  # the ego's lane centre from the reference
+        half = 0.5 * float(np.interp(s_e, m.s, m.own_width))
+        rel = d_e - o
+        in_left, in_right = rel > c + half, rel < c - half
+        to_left = target is not None and target.d > 0
+        to_right = target is not None and target.d < 0
+        return not (in_left or to_left), not (in_right or to_right)
+
+    def _reference(
+        self,
+        s_from: float,
+        s_to: float,
+        off: np.ndarray,
+        pass_reach: float | None = None,
+        trim: tuple[bool, bool] = (False, False),
+    ):
         """Route arc lengths, x, y and road bounds of the reference points between s_from and s_to.
 
-        With `pass_reach`, the oncoming lane beside a single-lane band is added to the left bound up to there."""
+        With `pass_reach`, the oncoming lane beside a single-lane band is added to the left bound up to there.
+        A side in `trim` (left, right) keeps its lane beside only where that lane runs on `side_lane_min_run_m`
+        or more along the route: a pass into a lane that ends (a turn lane, long_route_mixed seeds 1 and 3: past
+        a queue at a red light into the turn lane beside it) left the ego standing a lane's width off the route
+        with no room to shift back."""
         m, sp = self.model, self.config.path_spacing_m
         L = m.length
         k0 = math.ceil(max(s_from, 0.0) / sp - 1e-9)
@@ -984,6 +1038,13 @@ class PipelineCore:
         o = np.interp(sc, m.s, off)
         left = np.interp(sc, m.s, m.band_left) - o
         right = np.interp(sc, m.s, m.band_right) - o
+        run_min = self.config.side_lane_min_run_m
+        if trim[0]:
+            own = np.interp(sc, m.s, m.centre + 0.5 * m.own_width) - o
+            left = np.where(np.interp(sc, m.s, m.side_run_left) < run_min, np.minimum(left, own), left)
+        if trim[1]:
+            own = np.interp(sc, m.s, m.centre - 0.5 * m.own_width) - o
+            right = np.where(np.interp(sc, m.s, m.side_run_right) < run_min, np.maximum(right, own), right)
         if pass_reach is not None:
             left = left + np.where(g <= pass_reach, np.interp(sc, m.s, m.opposite), 0.0)
         keep = np.concatenate([[True], np.hypot(np.diff(x), np.diff(y)) > 0.05])

@@ -161,3 +161,38 @@ def test_lateral_offsets_during_a_lane_change_are_relative_to_the_reference(town
     req = core.step(sc.frame(_on_lane(town10, INNER, 10.0)))
     assert core.explain["target_lane"] is not None
     assert min(req.options.lateral_offsets) == pytest.approx(-3.5, abs=0.05)
+
+
+def _ending_lane_route(road_map):
+    """Town10HD from junction lane 675:-1 towards road 10 (long_route_mixed's way): the lane beside on the right
+    (675:-2) runs on for about 42 m, then the route goes on without one."""
+    lane = road_map.lanes[LaneKey("675", 0, -1)]
+    planned = plan_route(road_map, (lane.x[0], lane.y[0], lane.heading[0]), (97.54, 34.61))
+    return to_session_route(planned, sc.SESSION, "Town10HD")
+
+
+def test_lane_beside_is_not_offered_into_its_end(town10):
+    """Within `side_lane_min_run_m` (30 m) of where the lane beside ends, the right bound is the ego lane's own
+    edge: the ego never passes into a lane it could not leave again (long_route_mixed seeds 1 and 3 stood a
+    lane's width off the route at a red light after passing the queue into a lane that ended). With the rule
+    off (0 m) the lane is offered up to its end: 30 more path points (1 m apart) reach into it."""
+    route = _ending_lane_route(town10)
+    ego = sc.frame(sc.ego_at(route, 5.0, v=8.0))
+    wide, lefts = {}, []
+    for min_run in (30.0, 0.0):
+        req = PipelineCore(town10, route, CoreConfig(side_lane_min_run_m=min_run)).step(ego)
+        right = np.asarray(req.road.right)
+        wide[min_run] = int(np.count_nonzero(right < -5.0))
+        np.testing.assert_allclose(right[right > -5.0], -1.75, atol=0.05)  # else the own lane's edge
+        lefts.append(req.road.left)
+        assert sc.plan(req).status == "ok"
+    assert np.all(np.asarray(lefts[0]) <= np.asarray(lefts[1]) + 1e-9)  # the rule only ever narrows
+    assert wide[30.0] > 3 and wide[0.0] - wide[30.0] == pytest.approx(30, abs=2)
+
+
+def test_lane_beside_into_its_end_stays_open_to_an_ego_in_it(town10):
+    """An ego already in the ending lane keeps it up to its end (it must be able to drive out of it)."""
+    route = _ending_lane_route(town10)
+    core = PipelineCore(town10, route)
+    req = core.step(sc.frame(sc.ego_at(route, 25.0, v=5.0, lateral=-3.5)))
+    assert np.count_nonzero(np.asarray(req.road.right) < -5.0) > 15
