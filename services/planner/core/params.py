@@ -119,6 +119,11 @@ class PlannerParams:
     # hits; Apollo-style planners never nudge moving vehicles at all. Not in the paper (extension).
     vehicle_margin: float = 0.5
     vehicle_margin_speed: float = 2.0
+    # Below low_speed, an edge the ego already overlaps (or is within this of) at t = 0 may be overlapped this much
+    # more (m): a car stopped at the lane's edge with its heading 10-15 deg off the path sweeps its front corner
+    # out while it turns back, and with no slack no candidate could ever move it (unprotected_left_turn seed 2
+    # stood until the route timed out). Not in the paper (extension).
+    off_road_restart_slack: float = 0.3
     start_overlap_tolerance: float = 1e-3  # a contact present at t = 0 may deepen by this much (round-off) (m)
     ignore_followers: bool = True  # vehicles behind in the ego's lane keep their own gap (see planner)
     corridor_margin: float = 0.3  # lateral margin for "in the same corridor" tests (m)

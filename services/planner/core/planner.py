@@ -705,6 +705,12 @@ class _Context:
         over_r = right - (d - ext)
         tol_l = np.maximum(over_l[:, :1], 0.0) + 1e-3
         tol_r = np.maximum(over_r[:, :1], 0.0) + 1e-3
+        slack = self.p.off_road_restart_slack
+        if self.low_speed and slack > 0:
+            # A slow ego at (or within `slack` of) an edge, its heading off the path, sweeps a corner further
+            # out before it has turned back: the overlap may grow by `slack` there, or it can never move off.
+            tol_l = np.where(over_l[:, :1] > -slack, tol_l + slack, tol_l)
+            tol_r = np.where(over_r[:, :1] > -slack, tol_r + slack, tol_r)
         return np.any((over_l > tol_l) | (over_r > tol_r), axis=1)
 
     def _lead_gap(self, s_lon, sd_lon, cand_lon, d_lat, cand_lat):
