@@ -383,70 +383,27 @@ class FirstReplyQuerier:
     (key resolution, routing set-up) and of building a `RawReply` (with its key string) for
     every reply: measured 0.01-0.03 ms less client CPU per query. For clients that ask one key
     again and again (the planner client); `undeclare()` when done.
-
-    `spin` (s, 0: off): sleep-then-poll. A blocked thread on an idle machine is woken late (its vCPU
-    halts while the server computes), so instead the client sleeps until `spin` before the fastest of
-    the last 16 answers would be due, then polls the reply channel for up to 2 x `spin` before it
-    blocks as usual. It costs up to 2 x `spin` of client CPU per query; answers and errors are the same.
     """
 
-    RECENT = 16  # answers whose round trips predict the next one
-
     def __init__(
-        self,
-        session: zenoh.Session,
-        key: str,
-        *,
-        timeout: float,
-        target: zenoh.QueryTarget | None = None,
-        spin: float = 0.0,
+        self, session: zenoh.Session, key: str, *, timeout: float, target: zenoh.QueryTarget | None = None
     ) -> None:
-        self.key, self.timeout, self.spin = key, timeout, max(float(spin), 0.0)
+        self.key, self.timeout = key, timeout
         kwargs: dict[str, Any] = {"consolidation": zenoh.ConsolidationMode.NONE, "timeout": timeout}
         if target is not None:
             kwargs["target"] = target
         self._querier = session.declare_querier(key, **kwargs)
-        self._recent: collections.deque[float] = collections.deque(maxlen=self.RECENT)
 
     def ask(self, payload: bytes | Any = b"") -> bytes:
         """Send one query; the first ok reply's payload as soon as it arrives (the rest of the stream is dropped)."""
-        errors: list[RawReply] = []
-        t0 = time.perf_counter()
-        replies = self._querier.get(payload=_as_payload(payload))
-        if self.spin > 0.0:
-            got = self._poll(replies, t0, errors)
-            if got is not None:
-                return got
-        for reply in replies:
+        errors = []
+        for reply in self._querier.get(payload=_as_payload(payload)):
             ok = reply.ok
             if ok is not None:
-                self._recent.append(time.perf_counter() - t0)
                 return _payload_bytes(ok.payload)
             errors.append(_raw_reply(reply))
         raise_for_replies(self.key, errors, self.timeout)
         raise AssertionError("unreachable: raise_for_replies raises without ok replies")
-
-    def _poll(self, replies: Any, t0: float, errors: list[RawReply]) -> bytes | None:
-        """The sleep-then-poll wait (class docstring): the first ok payload, or None to go on blocking."""
-        if self._recent:
-            pause = t0 + min(self._recent) - self.spin - time.perf_counter()
-            if pause > 0.0:
-                time.sleep(pause)
-        end = time.perf_counter() + 2.0 * self.spin
-        while time.perf_counter() < end:
-            try:
-                reply = replies.try_recv()
-            except zenoh.ZError:  # the stream ended: the blocking loop sees the end at once
-                return None
-            if reply is None:
-                time.sleep(0)  # lets other Python threads of the client run
-                continue
-            ok = reply.ok
-            if ok is not None:
-                self._recent.append(time.perf_counter() - t0)
-                return _payload_bytes(ok.payload)
-            errors.append(_raw_reply(reply))
-        return None
 
     def undeclare(self) -> None:
         with contextlib.suppress(Exception):

@@ -25,10 +25,6 @@ class PlannerTimeout(PlannerError):  # noqa: N818 (public API name)
     """A replica took the request but no reply arrived within the timeout."""
 
 
-SPIN_S = 0.0
-"""Sleep-then-poll lead of the reply wait (s; paas.bus.FirstReplyQuerier), 0: a plain blocking wait."""
-
-
 class PlannerClient:
     """Sends PlanRequests to whichever planner replica Zenoh picks.
 
@@ -43,7 +39,6 @@ class PlannerClient:
         *,
         connect: Sequence[str] | None = None,
         timeout: float = 1.0,
-        spin: float = SPIN_S,
     ) -> None:
         if session is not None and connect is not None:
             raise ValueError("pass either session or connect, not both")
@@ -56,7 +51,7 @@ class PlannerClient:
                 raise PlannerUnavailable(f"cannot reach a router: {exc}") from exc
         self.session = session
         # one declared querier for the plan key: less client work per query than session.get (paas.bus)
-        self._querier = bus.FirstReplyQuerier(session, keys.PLANNER_PLAN, timeout=timeout, spin=spin)
+        self._querier = bus.FirstReplyQuerier(session, keys.PLANNER_PLAN, timeout=timeout)
 
     def plan_raw(self, payload: bytes, timeout: float | None = None) -> bytes:
         """Send request bytes as they are; returns the reply bytes of the first replica that answered."""

@@ -165,40 +165,37 @@ def test_close_answers_the_queued_queries_lets_later_ones_go_and_ends_the_thread
             served.close()
 
 
-@pytest.mark.parametrize("spin", [0.0, 0.002], ids=["blocking", "sleep-then-poll"])
-def test_first_reply_querier_answers_like_query_first(router, spin):
-    """Blocking or sleep-then-poll (`spin`): the first ok reply without waiting for the stream's end, and the
-    same errors, at once when nothing serves the key and at the timeout when nobody answers."""
-    key = keys.session("bus", f"querier-{spin:g}")
+def test_first_reply_querier_answers_like_query_first(router):
+    key = keys.session("bus", "querier")
     held: list = []
     slow = router.session.declare_queryable(key, held.append, complete=False)  # holds every query, no reply
     served = bus.serve(router.session, key, lambda p: b"fast:" + p, lambda e: b"")
-    querier = bus.FirstReplyQuerier(router.session, key, timeout=5.0, spin=spin)
+    querier = bus.FirstReplyQuerier(router.session, key, timeout=5.0)
     try:
-        for i in range(20):  # past the first answers, the poll starts from the predicted round trip
+        for i in range(3):
             t0 = time.perf_counter()
             assert querier.ask(b"%d" % i) == b"fast:%d" % i
             assert time.perf_counter() - t0 < 1.0  # not waiting for the held query's end
-        nobody = bus.FirstReplyQuerier(router.session, keys.session("bus", "nobody-q"), timeout=5.0, spin=spin)
+        nobody = bus.FirstReplyQuerier(router.session, keys.session("bus", "nobody-q"), timeout=5.0)
         t0 = time.perf_counter()
         with pytest.raises(bus.NoReplyError):
             nobody.ask(b"")
         assert time.perf_counter() - t0 < 1.0
         nobody.undeclare()
-        mute_key = keys.session("bus", f"mute-q-{spin:g}")
+        mute_key = keys.session("bus", "mute-q")
         mute = router.session.declare_queryable(mute_key, held.append, complete=False)
-        muted = bus.FirstReplyQuerier(router.session, mute_key, timeout=0.3, spin=spin)
+        muted = bus.FirstReplyQuerier(router.session, mute_key, timeout=0.3)
         try:
             with pytest.raises(bus.QueryTimeoutError):
                 muted.ask(b"")
         finally:
             muted.undeclare()
             mute.undeclare()
-        err_key = keys.session("bus", f"err-q-{spin:g}")
+        err_key = keys.session("bus", "err-q")
         failing = router.session.declare_queryable(err_key, lambda q: q.reply_err(b"no"), complete=False)
-        erring = bus.FirstReplyQuerier(router.session, err_key, timeout=5.0, spin=spin)
+        erring = bus.FirstReplyQuerier(router.session, err_key, timeout=5.0)
         try:
-            with pytest.raises(bus.QueryFailedError):
+            with pytest.raises(bus.QueryFailedError):  # only an error reply came back
                 erring.ask(b"")
         finally:
             erring.undeclare()
