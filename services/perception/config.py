@@ -16,6 +16,7 @@ from paas.config import (
     validator,
 )
 from paas.log import LogLevel
+from services.perception.detector import DEFAULT_DETECTOR, DETECTORS
 
 SERVICE = "perception"
 POSE_SOURCES = ("auto", "ground_truth", "localization")
@@ -24,9 +25,6 @@ POSE_SOURCES = ("auto", "ground_truth", "localization")
 def _pose_source(value: str) -> None:
     if value not in POSE_SOURCES:
         raise ValueError(f"one of {', '.join(POSE_SOURCES)}")
-
-
-DETECTORS = ("refined", "learned", "classical")
 
 
 def _detector(value: str) -> None:
@@ -57,7 +55,7 @@ class PerceptionConfig:
     )
     max_range: float = field(default=70.0, metadata=about("detection range from the ego, m", positive))
     detector: str = field(
-        default="classical",
+        default=DEFAULT_DETECTOR,
         metadata=about(
             "LiDAR detector: refined (the classical boxes re-scored and re-fitted by a point network, shipped weights), "
             "learned (PointPillars-style network, shipped weights) or classical (clustering + L-shape)",

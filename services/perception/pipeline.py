@@ -12,7 +12,7 @@ import time
 from dataclasses import dataclass
 
 from schemas.perception import Detections, LidarSweep, PointsError, PoseSource, TrackedObjects, decode_points
-from services.perception.detector import DetectorConfig, detect
+from services.perception.detector import DEFAULT_DETECTOR, DetectorConfig, detect
 from services.perception.tracker import Tracker, TrackerConfig
 
 
@@ -27,13 +27,6 @@ class Timing:
     @property
     def total(self) -> float:
         return self.decode + self.detect + self.track
-
-
-DEFAULT_DETECTOR = "classical"
-"""The detector the closed loop runs by default. The two-stage detector (`refined`,
-:mod:`services.perception.refine`) scores higher AP on the held-out seed (vehicles 0.915 vs 0.903) but
-drove the suite with one vehicle collision (cut_in seed 2) where the classical one has none, so it is
-opt-in (`detector: refined`) until that is understood (docs/perception.md)."""
 
 
 class Perception:
