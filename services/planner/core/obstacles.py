@@ -116,21 +116,14 @@ def side_margins(
     pedestrians, static, and vehicles the ego has drawn level with: widening one beside or behind it only
     turns a pass in a curve into an emergency stop in front of it). `ego` = (x, y, yaw) (m, m, rad)."""
     ex, ey, eyaw = ego
-    c, s = math.cos(eyaw), math.sin(eyaw)
-    out = []
-    for ob in obstacles:
-        if ob.kind == "cyclist":
-            out.append(cyclist)
-        elif (
-            ob.kind == "vehicle"
-            and ob.v >= vehicle_speed
-            and math.cos(ob.yaw - eyaw) > math.cos(math.pi / 4)
-            and (ob.x - ex) * c + (ob.y - ey) * s > 0.0
-        ):
-            out.append(vehicle)
-        else:
-            out.append(0.0)
-    return out
+    if not obstacles:
+        return []
+    kind = np.array([ob.kind for ob in obstacles])
+    x, y, yaw, v = (np.array([getattr(ob, f) for ob in obstacles], dtype=float) for f in ("x", "y", "yaw", "v"))
+    ahead = (x - ex) * math.cos(eyaw) + (y - ey) * math.sin(eyaw) > 0.0
+    same_way = np.cos(yaw - eyaw) > math.cos(math.pi / 4)
+    moving_vehicle = (kind == "vehicle") & (v >= vehicle_speed) & same_way & ahead
+    return np.where(kind == "cyclist", cyclist, np.where(moving_vehicle, vehicle, 0.0)).tolist()
 
 
 def build_tracks(
