@@ -8,7 +8,9 @@ Python 3.11) and `docker import` unless `--base IMAGE` names one already there; 
 dependencies are downloaded on the host (`pip download`, the host's package index / wheel cache) into
 the build context's `wheels/`, so the build itself needs no network. The context is a fresh copy of
 the repository's tracked and untracked-but-not-ignored files. When no Docker daemon answers and this
-runs as root, it starts one: `dockerd --storage-driver=vfs --iptables=false --bridge=none`.
+runs as root, it starts one: `dockerd --storage-driver=overlay2 --iptables=false --bridge=none`, or
+with vfs where overlay2 cannot start or run containers. Skips (exit 77) when the Docker root lacks the
+disk the containers need (vfs copies the ~2 GB image into each of them).
 
 Checks: the simulator exited 0 with its route completed and no late tick; the recording (written by
 the recorder container into the mounted PAAS_OUT) holds the expected channels; the planner answered
@@ -37,6 +39,7 @@ COMPOSE = REPO / "compose.yaml"
 BASE_TAG = "paas-base:bookworm"
 IMAGE = "paas:latest"
 PROJECT = "paas-e2e"
+LABEL = "org.paas.project=paas"  # the Dockerfile labels both its stages with it
 MIRROR = "http://deb.debian.org/debian"
 EXPECTED_CHANNELS = {
     "clock",
@@ -72,6 +75,45 @@ def _daemon_up() -> bool:
     return subprocess.run(["docker", "info"], capture_output=True, timeout=30).returncode == 0
 
 
+# overlay2 shares the image's layers between containers; vfs (the fallback where overlay mounts fail)
+# copies the whole image per container: ~2 GB each, ten containers, which a small CI disk cannot hold.
+STORAGE_DRIVERS = ("overlay2", "vfs")
+_started: dict = {}  # the dockerd this module started: {"proc": Popen, "driver": str}
+
+
+def _start_dockerd(driver: str) -> str | None:
+    """Start dockerd with this storage driver; None once it answers, else why not."""
+    log = open(Path(tempfile.gettempdir()) / "paas-e2e-dockerd.log", "ab")  # noqa: SIM115 - the daemon keeps it
+    proc = subprocess.Popen(
+        ["dockerd", f"--storage-driver={driver}", "--iptables=false", "--bridge=none"],
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
+    for _ in range(60):
+        if _daemon_up():
+            print(f"started dockerd (pid {proc.pid}, storage driver {driver}; log {log.name})", flush=True)
+            _started.update(proc=proc, driver=driver)
+            return None
+        if proc.poll() is not None:
+            break
+        time.sleep(0.5)
+    tail = Path(log.name).read_text(errors="replace")[-1500:]
+    _stop_started_dockerd(proc)
+    return f"dockerd --storage-driver={driver} could not start here (exit {proc.poll()}):\n{tail}"
+
+
+def _stop_started_dockerd(proc: subprocess.Popen) -> None:
+    with contextlib.suppress(ProcessLookupError):
+        proc.terminate()
+    try:
+        proc.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(timeout=10)
+    _started.clear()
+
+
 def docker_unavailable(*, start: bool = True) -> str | None:
     """None when a Docker daemon answers (started here when needed and possible), else why not."""
     missing = [b for b in ("docker", "docker-compose") if shutil.which(b) is None]
@@ -85,37 +127,54 @@ def docker_unavailable(*, start: bool = True) -> str | None:
         return "no Docker daemon answers and dockerd is not installed"
     if os.geteuid() != 0:
         return "no Docker daemon answers and starting dockerd needs root"
-    log = open(Path(tempfile.gettempdir()) / "paas-e2e-dockerd.log", "ab")  # noqa: SIM115 - the daemon keeps it
-    proc = subprocess.Popen(
-        ["dockerd", "--storage-driver=vfs", "--iptables=false", "--bridge=none"],
-        stdout=log,
-        stderr=subprocess.STDOUT,
-        start_new_session=True,
-    )
-    for _ in range(60):
-        if _daemon_up():
-            print(f"started dockerd (pid {proc.pid}; log {log.name})", flush=True)
+    reasons = []
+    for driver in STORAGE_DRIVERS:
+        reason = _start_dockerd(driver)
+        if reason is None:
             return None
-        if proc.poll() is not None:
-            break
-        time.sleep(0.5)
-    tail = Path(log.name).read_text(errors="replace")[-1500:]
-    with contextlib.suppress(ProcessLookupError):
-        proc.kill()
-    return f"dockerd could not start here (exit {proc.poll()}):\n{tail}"
+        reasons.append(reason)
+    return "\n".join(reasons)
+
+
+def _docker_info(field: str) -> str:
+    return _run(["docker", "info", "--format", "{{." + field + "}}"], timeout=60).stdout.strip()
 
 
 def _image_exists(tag: str) -> bool:
     return subprocess.run(["docker", "image", "inspect", tag], capture_output=True).returncode == 0
 
 
+def _containers_run(tag: str) -> bool:
+    probe = ["docker", "run", "--rm", "--network", "none", tag, "python3", "-c", "print('ok')"]
+    return subprocess.run(probe, capture_output=True, text=True, timeout=300).stdout.strip() == "ok"
+
+
 def ensure_base_image(tag: str = BASE_TAG) -> float:
-    """A bookworm image with python3 + venv, made by debootstrap + docker import (s spent; 0 if it exists)."""
+    """A bookworm image with python3 + venv that runs containers (s spent; 0 if it was there and runs).
+
+    Made by debootstrap + docker import. Where the dockerd started here uses overlay2 but a container
+    cannot run on it, that daemon is replaced by a vfs one and the image is made again there."""
+    t0 = time.perf_counter()
+    _make_base_image(tag)
+    if not _containers_run(tag):
+        if _started.get("driver") != "overlay2":
+            raise RuntimeError(f"a container of {tag} does not run on this Docker daemon")
+        print("overlay2: containers do not run here; restarting dockerd with vfs", flush=True)
+        _stop_started_dockerd(_started["proc"])
+        reason = _start_dockerd("vfs")
+        if reason:
+            raise RuntimeError(reason)
+        _make_base_image(tag)
+        if not _containers_run(tag):
+            raise RuntimeError(f"a container of {tag} does not run on this Docker daemon (vfs)")
+    return time.perf_counter() - t0
+
+
+def _make_base_image(tag: str) -> None:
     if _image_exists(tag):
-        return 0.0
+        return
     if shutil.which("debootstrap") is None:
         raise RuntimeError("no base image and no debootstrap (apt-get install debootstrap)")
-    t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="paas-rootfs-") as root:
         _run(
             [
@@ -133,7 +192,24 @@ def ensure_base_image(tag: str = BASE_TAG) -> float:
         tar.wait()
         if imp.returncode != 0:
             raise RuntimeError(f"docker import failed: {imp.stderr}")
-    return time.perf_counter() - t0
+
+
+def disk_shortfall(planners: int, *, margin_bytes: float = 2e9) -> str | None:
+    """None when the Docker root has room for the compose run, else how much is missing and why.
+
+    vfs copies the image into every container; overlay2 only adds each container's writable layer."""
+    size = int(_run(["docker", "image", "inspect", "-f", "{{.Size}}", IMAGE]).stdout.strip())
+    services = _run(["docker-compose", "-f", str(COMPOSE), "config", "--services"]).stdout.split()
+    containers = len(services) + planners - 1
+    driver = _docker_info("Driver")
+    need = margin_bytes + (containers * size if driver == "vfs" else 0)
+    free = shutil.disk_usage(_docker_info("DockerRootDir")).free
+    if free >= need:
+        return None
+    return (
+        f"{free / 1e9:.1f} GB free under the Docker root, {need / 1e9:.1f} GB needed "
+        f"({containers} containers of a {size / 1e9:.2f} GB image, storage driver {driver})"
+    )
 
 
 def build_context(dest: Path) -> None:
@@ -159,6 +235,8 @@ def build(base: str) -> float:
             ["docker", "build", "--network", "host", "--build-arg", f"BASE_IMAGE={base}", "-t", IMAGE, ctx],
             timeout=1800,
         )
+    # the image this build replaced (and the build stage) are left untagged: drop ours, keep everyone else's
+    _run(["docker", "image", "prune", "-f", "--filter", f"label={LABEL}"], timeout=600)
     return time.perf_counter() - t0
 
 
@@ -290,6 +368,10 @@ def main(argv: list[str] | None = None) -> int:
         timings["base_image_s"] = ensure_base_image(base)
     if not args.skip_build:
         timings["build_s"] = build(base)
+    shortfall = disk_shortfall(args.planners)
+    if shortfall:
+        print(f"SKIP: {shortfall}", file=sys.stderr)
+        return 77
     with tempfile.TemporaryDirectory(prefix="paas-e2e-out-") as out:
         os.chmod(out, 0o777)  # the image runs as uid 10001
         run = up_one_scenario(Path(out), args.scenario, planners=args.planners)

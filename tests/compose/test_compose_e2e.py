@@ -28,6 +28,9 @@ def test_compose_up_runs_one_recorded_scenario_end_to_end():
         _skip(f"Docker is not usable on this machine: {reason}")
     e2e.ensure_base_image()
     e2e.build(e2e.BASE_TAG)
+    shortfall = e2e.disk_shortfall(planners=2)
+    if shortfall:
+        _skip(f"not enough disk for the containers: {shortfall}")
     with tempfile.TemporaryDirectory(prefix="paas-e2e-out-") as out:
         os.chmod(out, 0o777)  # the image runs as uid 10001
         run = e2e.up_one_scenario(Path(out), "red_light_queue", planners=2)
