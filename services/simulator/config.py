@@ -28,6 +28,14 @@ class SimulatorConfig:
             "lockstep: wall seconds to wait for a tick's answer (0: wait forever), then count it late", at_least(0.0)
         ),
     )
+    prestep_after_s: float = field(
+        default=0.002,
+        metadata=about(
+            "lockstep: when a tick's answer has not come within this (wall s), step the NPCs and pedestrians while "
+            "waiting on (World.prestep: the same states); a quick answer (a held plan) finds the simulator free",
+            at_least(0.0),
+        ),
+    )
     agent_service: str = field(default="pipeline", metadata=about("liveliness name of the agent to wait for"))
     startup_timeout_s: float = field(
         default=60.0, metadata=about("wait this long for the agent's liveliness token before starting", positive)

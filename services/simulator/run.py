@@ -99,6 +99,12 @@ class SimRun:
             self.keeper.update(self._gt)
         return self._gt
 
+    def prestep(self) -> None:
+        """Advance everything but the ego towards the next tick now (World.prestep): `advance` then only
+        moves the ego. For a lockstep loop waiting for the agent; call it after the frame is published and
+        scored (both read the world as it is)."""
+        self.world.prestep(DT)
+
     def score_pending(self) -> None:
         """Score the current frame if `advance(defer_score=True)` left it unscored (else nothing)."""
         if self._unscored:

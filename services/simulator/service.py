@@ -11,7 +11,9 @@ Per session `sid` (keys from schemas.keys):
 Lockstep (default): tick k+1 is simulated only once the agent's command for tick k arrived or
 `agent_deadline_s` of wall time passed (then the tick counts late and the ego keeps following its last
 trajectory); 0 waits forever, for bit-exact runs. In lockstep a frame is scored after it is
-published, while the agent works on it (same scores, shorter critical path). Real-time mode paces
+published, while the agent works on it, and when its answer takes longer than `prestep_after_s` the NPCs and
+pedestrians take their next step while it waits (they react to the ego's state, not to its command:
+`World.prestep`), so the answer only has the ego left to move (same states and scores, shorter critical path). Real-time mode paces
 ticks on the wall clock and never waits. The run starts when the agent's liveliness token appears
 and ends with the route.
 """
@@ -61,6 +63,23 @@ class CommandBox:
     def latest(self) -> AgentCommand | None:
         with self._cond:
             return self._latest
+
+
+def _wait_and_prestep(
+    box: CommandBox, tick: int, deadline: float | None, prestep_after: float, run: SimRun
+) -> AgentCommand | None:
+    """The answer to `tick` (None past `deadline`); the NPCs' next step is taken meanwhile if it is slow.
+
+    A quick answer (a held plan, ~1 ms) is not delayed by the prestep; a plan's wait (prediction and the
+    planner, ~10 ms, one core left idle) hides it."""
+    first = prestep_after if deadline is None else min(prestep_after, deadline)
+    command = box.wait_for(tick, first)
+    if command is not None:
+        return command
+    t0 = time.perf_counter()
+    run.prestep()
+    left = None if deadline is None else max(deadline - first - (time.perf_counter() - t0), 0.0)
+    return box.wait_for(tick, left)
 
 
 def _wait_for_agent(rt: bus.ServiceRuntime, service: str, timeout: float) -> bool:
@@ -137,7 +156,7 @@ def run_session(run: SimRun, rt: bus.ServiceRuntime, config: SimulatorConfig) ->
                 break
             if k > 0 and k % every == 0:
                 metrics_pub.put(run.metrics())
-            command = box.wait_for(k, deadline)
+            command = _wait_and_prestep(box, k, deadline, config.prestep_after_s, run)
             late = command is None
             if late and run.keeper.late_ticks & (run.keeper.late_ticks + 1) == 0:
                 log.warning(

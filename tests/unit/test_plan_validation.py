@@ -29,6 +29,36 @@ def mutate(fn):
     return req
 
 
+def _obstacles(bad=None) -> list[dict]:
+    """Three pedestrians ahead with two hypotheses each; `bad` spoils one field in place."""
+    obs = [
+        {
+            "id": i,
+            "kind": "pedestrian",
+            "x": 30.0 + 5 * i,
+            "y": 6.0,
+            "yaw": -1.57,
+            "v": 1.2,
+            "length": 0.5,
+            "width": 0.5,
+            "predictions": [
+                {
+                    "probability": 0.5,
+                    "dt": 0.2,
+                    "x": [30.0 + 5 * i] * 8,
+                    "y": [6.0 - 0.24 * k for k in range(8)],
+                    "yaw": [-1.57] * 8,
+                }
+                for _ in range(2)
+            ],
+        }
+        for i in range(3)
+    ]
+    if bad is not None:
+        bad(obs)
+    return obs
+
+
 CASES = {
     "undecodable": (b"\xc1\xff\x00", "malformed", None),
     "not_a_map": (msgpack.packb([1, 2, 3]), "malformed", None),
@@ -83,6 +113,25 @@ CASES = {
         ),
         "invalid_value",
         "probability",
+    ),
+    "nan_in_second_obstacles_prediction": (
+        mutate(
+            lambda r: r.update(
+                obstacles=_obstacles(bad=lambda obs: obs[1]["predictions"][1]["y"].__setitem__(4, math.nan))
+            )
+        ),
+        "invalid_value",
+        "obstacles[1].predictions[1].y[4]",
+    ),
+    "ragged_prediction": (
+        mutate(lambda r: r.update(obstacles=_obstacles(bad=lambda obs: obs[2]["predictions"][0]["yaw"].pop()))),
+        "invalid_value",
+        "obstacles[2].predictions[0]",
+    ),
+    "zero_width_obstacle": (
+        mutate(lambda r: r.update(obstacles=_obstacles(bad=lambda obs: obs[2].update(width=0.0)))),
+        "invalid_value",
+        "obstacles[2].width",
     ),
     "zero_dt": (mutate(lambda r: r["options"].update(dt=0.0)), "invalid_value", "options.dt"),
     "empty_offsets": (mutate(lambda r: r["options"].update(lateral_offsets=[])), "invalid_value", "lateral_offsets"),
@@ -176,3 +225,16 @@ def test_reply_shape_and_trajectory_grid():
     assert len(feasible) == reply["stats"]["collision_free"]
     assert all(c["reason"] for c in reply["candidates"] if not c["feasible"])
     assert reply["cost"]["total"] == pytest.approx(min(c["cost"] for c in feasible))
+
+
+def test_valid_obstacles_pass_and_huge_finite_values_are_not_mistaken_for_inf():
+    """The vectorised obstacle check sums each sample list: an overflowing sum of finite values must not reject."""
+    from services.planner.core.validation import decode_request
+
+    ok = mutate(lambda r: r.update(obstacles=_obstacles()))
+    assert ask(ok)["status"] == "ok"
+    huge = mutate(
+        lambda r: r.update(obstacles=_obstacles(bad=lambda obs: obs[0]["predictions"][0].update(x=[1e308] * 8)))
+    )
+    req = decode_request(msgpack.packb(huge, use_bin_type=True))  # no RequestError
+    assert req.obstacles[0].predictions[0].x[0] == 1e308

@@ -499,20 +499,29 @@ class ReferenceLine:
             dist = pts[a:b] @ cm
             np.subtract(cc, dist, out=dist)  # in place: one (rows, C) temporary less
             s[a:b] = cs[np.argmin(dist, axis=1)]
+        # Newton on the points not yet converged only (most need 3-4 steps, a few up to 10): a point stops
+        # once its own step is below the tolerance.
+        tol = 1e-12 if exact else 1e-7
+        active = np.arange(px.size)
+        qx, qy, sa = px, py, s
         for _ in range(10):
-            rx, ry, c, sn, k = self._frame(s, exact)
-            ex, ey = px - rx, py - ry
+            rx, ry, c, sn, k = self._frame(sa, exact)
+            ex, ey = qx - rx, qy - ry
             along = ex * c + ey * sn
             lat = -ex * sn + ey * c
             denom = 1.0 - k * lat
             denom = np.where(np.abs(denom) < 0.05, np.sign(denom + 1e-12) * 0.05, denom)
             ds = along / denom
             # Damp steps on the curved part; past the ends the extension is straight, one step is exact.
-            inside = (s > 0.0) & (s < self.length)
+            inside = (sa > 0.0) & (sa < self.length)
             ds = np.where(inside, np.clip(ds, -2.0, 2.0), ds)
-            s = s + ds
-            if np.max(np.abs(ds)) < (1e-12 if exact else 1e-7):
+            sa = sa + ds
+            s[active] = sa
+            going = np.abs(ds) >= tol
+            if not going.any():
                 break
+            if not going.all():
+                active, qx, qy, sa = active[going], qx[going], qy[going], sa[going]
         rx, ry, c, sn, _ = self._frame(s, exact)
         d = -(px - rx) * sn + (py - ry) * c
         return s, d

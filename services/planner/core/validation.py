@@ -179,25 +179,9 @@ def validate(req: PlanRequest) -> None:
             raise RequestError("invalid_value", "road.right: must be < 0 (right of the path)")
     _range("desired_speed", req.desired_speed, 0.0, 100.0)
     _range("style", req.style, 0.0, 1.0)
-    # Obstacles.
-    for i, ob in enumerate(req.obstacles):
-        for f in ("x", "y", "yaw", "a"):
-            _range(f"obstacles[{i}].{f}", getattr(ob, f))
-        _range(f"obstacles[{i}].v", ob.v, 0.0, 100.0)
-        _range(f"obstacles[{i}].length", ob.length, 0.0, 50.0, strict_lo=True)
-        _range(f"obstacles[{i}].width", ob.width, 0.0, 10.0, strict_lo=True)
-        for j, pr in enumerate(ob.predictions):
-            name = f"obstacles[{i}].predictions[{j}]"
-            _range(f"{name}.probability", pr.probability, 0.0, 1.0)
-            _range(f"{name}.dt", pr.dt, 0.0, 10.0, strict_lo=True)
-            if not (len(pr.x) == len(pr.y) == len(pr.yaw)) or not pr.x:
-                raise RequestError(
-                    "invalid_value",
-                    f"{name}: x, y, yaw must be non-empty and of equal length "
-                    f"(got {len(pr.x)}, {len(pr.y)}, {len(pr.yaw)})",
-                )
-            for f in ("x", "y", "yaw"):
-                _finite(f"{name}.{f}", getattr(pr, f))
+    # Obstacles: one vectorised pass; the field-by-field pass runs only to name the first problem.
+    if req.obstacles and not _obstacles_plausible(req.obstacles):
+        _check_obstacles(req.obstacles)
     for i, st in enumerate(req.stops):
         _range(f"stops[{i}].x", st.x)
         _range(f"stops[{i}].y", st.y)
@@ -230,3 +214,56 @@ def validate(req: PlanRequest) -> None:
             _finite(f"previous_trajectory.{f}", getattr(pt, f))
         if np.any(np.diff(pt.t) <= 0.0):
             raise RequestError("invalid_value", "previous_trajectory.t: must be strictly increasing")
+
+
+def _sum_finite(values) -> bool:
+    """True when every value is finite: NaN and inf survive a sum (a finite overflow only costs the slow check)."""
+    return math.isfinite(sum(values))
+
+
+def _obstacles_plausible(obstacles) -> bool:
+    """Every check of `_check_obstacles` at once (a few array operations instead of one call per number)."""
+    scal = np.array([(ob.x, ob.y, ob.yaw, ob.a, ob.v, ob.length, ob.width) for ob in obstacles], dtype=float)
+    if not np.isfinite(scal).all():
+        return False
+    v, length, width = scal[:, 4], scal[:, 5], scal[:, 6]
+    if not ((v >= 0.0) & (v <= 100.0) & (length > 0.0) & (length <= 50.0) & (width > 0.0) & (width <= 10.0)).all():
+        return False
+    preds = [pr for ob in obstacles for pr in ob.predictions]
+    if not preds:
+        return True
+    pd = np.array([(pr.probability, pr.dt) for pr in preds], dtype=float)
+    if not (
+        np.isfinite(pd).all() and ((pd[:, 0] >= 0.0) & (pd[:, 0] <= 1.0) & (pd[:, 1] > 0.0) & (pd[:, 1] <= 10.0)).all()
+    ):
+        return False
+    return all(
+        pr.x
+        and len(pr.x) == len(pr.y) == len(pr.yaw)
+        and _sum_finite(pr.x)
+        and _sum_finite(pr.y)
+        and _sum_finite(pr.yaw)
+        for pr in preds
+    )
+
+
+def _check_obstacles(obstacles) -> None:
+    """Obstacles field by field, in order: RequestError naming the first problem."""
+    for i, ob in enumerate(obstacles):
+        for f in ("x", "y", "yaw", "a"):
+            _range(f"obstacles[{i}].{f}", getattr(ob, f))
+        _range(f"obstacles[{i}].v", ob.v, 0.0, 100.0)
+        _range(f"obstacles[{i}].length", ob.length, 0.0, 50.0, strict_lo=True)
+        _range(f"obstacles[{i}].width", ob.width, 0.0, 10.0, strict_lo=True)
+        for j, pr in enumerate(ob.predictions):
+            name = f"obstacles[{i}].predictions[{j}]"
+            _range(f"{name}.probability", pr.probability, 0.0, 1.0)
+            _range(f"{name}.dt", pr.dt, 0.0, 10.0, strict_lo=True)
+            if not (len(pr.x) == len(pr.y) == len(pr.yaw)) or not pr.x:
+                raise RequestError(
+                    "invalid_value",
+                    f"{name}: x, y, yaw must be non-empty and of equal length "
+                    f"(got {len(pr.x)}, {len(pr.y)}, {len(pr.yaw)})",
+                )
+            for f in ("x", "y", "yaw"):
+                _finite(f"{name}.{f}", getattr(pr, f))

@@ -16,6 +16,11 @@ come from `perceive` when set, else from the frame). While there is no estimate,
 (:func:`services.perception.world_view.perceived_frame`: actors from tracks, lights from the camera) or a
 string saying why there is none (stale or missing outputs: the agent brakes, counted `perception_stale`).
 
+Between replans a frame is answered with the held plan (`_hold`). With `hold_first` (the bus adapter) that
+happens before `localize` and `perceive` are asked: there they only wait for and read the newest inputs, which a
+held answer does not use, so the frame is answered without waiting for them. In process they feed the filters
+and sensors of every frame, so they run first (the default).
+
 Requests ask for the planner's lazy collision check by default (`collision_check`; the same trajectory as the
 full check, fewer candidates checked: planner.py `_collide_lazy`).
 """
@@ -70,10 +75,12 @@ class PipelineAgent:
         localize: Callable[[GroundTruth], EgoEstimate | None] | None = None,
         perceive: Callable[[GroundTruth], GroundTruth | str] | None = None,
         collision_check: str = "lazy",
+        hold_first: bool = False,
     ) -> None:
         self.core, self.plan, self.fallback_decel = core, plan, fallback_decel
         self.collision_check = collision_check  # options.collision_check of every request (lazy: same plan, less work)
         self.predict = predict
+        self.hold_first = hold_first
         self.localize = localize
         self.perceive = perceive
         self.on_request, self.on_reply = on_request, on_reply
@@ -86,6 +93,10 @@ class PipelineAgent:
     def __call__(self, gt: GroundTruth, now: float | None = None) -> AgentCommand:
         """The command answering frame `gt` (`now`: the sim clock, for freshness)."""
         self.counts["frames"] += 1
+        if self.hold_first:
+            held = self._hold(gt, now)
+            if held is not None:
+                return held
         if self.localize is not None:
             gt, waiting = self._localized(gt)
             if waiting:
@@ -161,10 +172,17 @@ class PipelineAgent:
 
     def _plan(self, gt: GroundTruth, now: float | None) -> AgentCommand:
         core = self.core
+        asked = []
+
+        def fetch():
+            asked.append(True)
+            return self.predict(gt)
+
         try:
-            found = self.predict(gt) if self.predict is not None else None
-            predictions, stamp = found if found is not None else (None, None)
-            request = core.step(gt, now=now, predictions=predictions, predictions_stamp=stamp)
+            # predictions are fetched when the core needs them: over the bus the wait overlaps its own work
+            request = core.step(gt, now=now, fetch_predictions=fetch if self.predict is not None else None)
+            if self.predict is not None and not asked:
+                fetch()  # a frame the core refused: a stateful predictor still sees every planned frame
         except Exception as exc:  # the core must never silence the agent
             log.exception("pipeline core failed on tick %d", gt.tick)
             self.counts["errors"] += 1

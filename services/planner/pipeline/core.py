@@ -58,7 +58,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import field
 
 import numpy as np
@@ -815,12 +815,16 @@ class PipelineCore:
         *,
         predictions_stamp: float | None = None,
         now: float | None = None,
+        fetch_predictions: Callable[[], tuple[Mapping[str | int, Sequence[Prediction]], float] | None] | None = None,
     ) -> PlanRequest | SafeStop:
         """The plan request for `gt`, or a SafeStop marker (stale inputs, ego off the route).
 
         `light_states` overrides GroundTruth.traffic_lights' states by light id (e.g. from perception);
         `predictions` maps actor ids to hypotheses valid from `predictions_stamp` (default gt.stamp);
         `now` is the sim clock's time, against which the ground truth's age is judged.
+        `fetch_predictions` (instead of `predictions`) is called for (predictions, stamp) or None only once the
+        request needs them, after the reference path and the stops: a bus agent waiting for the prediction
+        service does that work meanwhile.
         """
         cfg, m = self.config, self.model
         ego = gt.ego
@@ -870,6 +874,9 @@ class PipelineCore:
             )
         limit = float(np.interp(s_e, m.s, m.speed_limit)) if m.speed_limit.size else math.nan
         desired = min(limit, cfg.speed_cap) if math.isfinite(limit) and limit > 0 else cfg.speed_cap
+        if fetch_predictions is not None:
+            found = fetch_predictions()
+            predictions, predictions_stamp = found if found is not None else (None, None)
         obstacles, predicted = self._obstacles(gt, predictions, predictions_stamp)
         previous = self._previous
         if previous is not None and not (previous.stamp <= gt.stamp <= previous.stamp + previous.t[-1]):

@@ -241,6 +241,7 @@ class Pipeline:
             on_request=self.req_pub.put,
             on_reply=self.rep_pub.put,
             predict=self._latest_predictions,
+            hold_first=True,  # a held frame is answered at once, without waiting for the estimate or perception
         )
         log.info("route: %d points, %.0f m, %d lane changes", len(route.x), route.length, len(self.core.model.changes))
         rt.subscribe(keys.session_predictions(sid), PredictionSet, self._on_predictions)

@@ -92,6 +92,7 @@ class World:
         self.controller = TrackingController(self.vehicle_params, controller)
         self.command: AgentCommand | None = None
         self.tick = 0
+        self._prestepped: float | None = None  # dt of a prestep() not yet followed by step()
         self.time = 0.0
         self._route_k = 0
         self._triggers: list[tuple[str, int, Trigger]] = []
@@ -484,16 +485,33 @@ class World:
         """Advance the world by ``dt`` seconds; a given ``command`` replaces the trajectory followed."""
         if command is not None:
             self.apply(command)
-        view = self._ego_view()
-        self._fire_triggers(view)
-        peds = self.peds
-        self.traffic.step(self.time, dt, view, self.lights, peds.x, peds.y)
-        peds.step(dt)
+        if self._prestepped is None:
+            self.prestep(dt)
+        elif self._prestepped != dt:
+            raise ValueError(f"prestep({self._prestepped}) then step({dt}): the time steps differ")
+        self._prestepped = None
         steer, accel = self.controller.command(self.ego.state, self.time, dt)
         self.ego.step(steer, accel, dt)
         self.tick += 1
         self.time = round(self.time + dt, 9)
         self.lights.update(self.time)
+
+    def prestep(self, dt: float = DT) -> None:
+        """The part of the next ``step(dt)`` the agent's command cannot change: triggers, NPCs, pedestrians.
+
+        They react to the ego's current state (not to its next command), so a lockstep loop runs this while
+        it waits for the agent and `step` then moves only the ego: the same states, bit for bit, as one
+        `step`. Idempotent until that `step`."""
+        if self._prestepped is not None:
+            if self._prestepped != dt:
+                raise ValueError(f"prestep({self._prestepped}) and prestep({dt}) before one step")
+            return
+        view = self._ego_view()
+        self._fire_triggers(view)
+        peds = self.peds
+        self.traffic.step(self.time, dt, view, self.lights, peds.x, peds.y)
+        peds.step(dt)
+        self._prestepped = dt
 
     # --- outputs ------------------------------------------------------------------------------
 

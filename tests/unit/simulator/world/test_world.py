@@ -6,6 +6,7 @@ import math
 
 import msgspec
 import numpy as np
+import pytest
 
 from schemas.planner import Trajectory
 from schemas.session import AgentCommand, GroundTruth, Route
@@ -14,12 +15,16 @@ from services.simulator.world.scenario import load_scenario
 from services.simulator.world.world import World
 
 
-def _run_bytes(name: str, seed: int, ticks: int, follow) -> list[bytes]:
+def _run_bytes(name: str, seed: int, ticks: int, follow, *, prestep: bool = False) -> list[bytes]:
     world = World.from_scenario(load_scenario(name), seed=seed)
     enc = msgspec.msgpack.Encoder()
     out = [enc.encode(world.ground_truth("det"))]
     for k in range(ticks):
-        world.step(0.05, command=follow(world, 8.0) if k % 2 == 0 else None)
+        command = follow(world, 8.0) if k % 2 == 0 else None
+        if prestep:  # as the lockstep service does while it waits for the agent's answer
+            world.prestep(0.05)
+            world.prestep(0.05)  # idempotent
+        world.step(0.05, command=command)
         out.append(enc.encode(world.ground_truth("det")))
     return out
 
@@ -31,6 +36,17 @@ def test_same_seed_gives_bit_identical_ground_truth_and_another_seed_differs(tow
     assert a == b
     c = _run_bytes("junction_pedestrians", 12, 200, follow)
     assert a[0] != c[0] and sum(x != y for x, y in zip(a, c, strict=True)) > 150
+
+
+def test_prestep_then_step_is_bit_identical_to_one_step(town, follow):
+    """The NPCs' and pedestrians' step taken before the command arrives changes nothing (triggers included)."""
+    town("Town10HD")
+    for name in ("junction_pedestrians", "pedestrian_behind_parked_car"):
+        assert _run_bytes(name, 3, 240, follow, prestep=True) == _run_bytes(name, 3, 240, follow), name
+    world = World.from_scenario(load_scenario("junction_pedestrians"), seed=3)
+    world.prestep(0.05)
+    with pytest.raises(ValueError, match="time steps differ"):
+        world.step(0.1)
 
 
 def test_ground_truth_and_route_follow_the_wire_contract(town, follow):
