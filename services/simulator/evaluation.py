@@ -268,12 +268,17 @@ def evaluate(
 
 
 def rtf_table(metrics: list[Metrics]) -> str:
-    """Real-time factor per scenario: sim time / wall time, mean over seeds."""
+    """Real-time factor per scenario (sim time / wall time, mean over seeds), then the whole suite's
+    (all sim time / all wall time of the runs' ticking)."""
     per: dict[str, list[float]] = {}
-    for m in metrics:
-        if m.wall_time > 0:
-            per.setdefault(m.scenario, []).append(m.sim_time / m.wall_time)
-    return "  ".join(f"{k} {sum(v) / len(v):.1f}x" for k, v in sorted(per.items()))
+    timed = [m for m in metrics if m.wall_time > 0]
+    for m in timed:
+        per.setdefault(m.scenario, []).append(m.sim_time / m.wall_time)
+    text = "  ".join(f"{k} {sum(v) / len(v):.1f}x" for k, v in sorted(per.items()))
+    if len(per) > 1:
+        suite = sum(m.sim_time for m in timed) / sum(m.wall_time for m in timed)
+        text += f"  | suite {suite:.2f}x"
+    return text
 
 
 def main(args: argparse.Namespace) -> int:
