@@ -17,6 +17,7 @@ BENCHES = {
     "camera": "services.simulator.sensors.camera:bench",
     "lights": "services.perception.lights.bench:main",
     "perception-service": "services.perception.service_bench:main",
+    "loop": "services.simulator.loop_bench:main",
 }
 """Benchmark entry points, `module:function(argv) -> int | None`, imported only when run."""
 
