@@ -1141,6 +1141,11 @@ class PipelineCore:
             w = float(np.interp(sc, m.s, m.own_width))
             if abs(d_a) - half >= 0.5 * w:
                 continue
+            if d_a >= 0.5 * w:
+                # its centre is past the lane's left edge (the oncoming lane, or the lane beside): the box only
+                # reaches in, e.g. a car waiting on the oncoming lane whose perceived heading flips across (a
+                # standing car's heading is unobservable). Passing it would drive into its lane and face it.
+                continue
             # shift of the reference beside it: its left side + clearance + half the ego, inside the opposite lane
             o_a = float(np.interp(sc, m.s, off))
             room = float(np.interp(sc, m.s, m.band_left) + np.interp(sc, m.s, m.opposite)) - o_a - 0.5 * ego_width

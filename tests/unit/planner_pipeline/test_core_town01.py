@@ -392,6 +392,26 @@ def test_a_perceived_parked_car_is_passed_after_parked_after_s_despite_speed_jit
     assert max(req.road.left) > 2.5
 
 
+def test_a_car_standing_on_the_oncoming_lane_is_never_passed_even_when_its_box_reaches_in(core, route, town01):
+    """Recorded over the bus on perception: a car waiting on the oncoming lane, its perceived heading flipping to
+    across the road (a standing car's heading is unobservable), was 'passed' into its own lane; the ego then stood
+    nose to nose with it until the route timed out. A blocker's centre must be in the ego's lane."""
+    width = float(town01.lanes[APPROACH].width.mean())
+    for k in range(60):  # 6 s standing, long past parked_after_s
+        across = k % 4 == 0
+        car = sc.actor(route, 35.0, 0.5 * width + 1.2, oid="trk-11", v=0.0)  # centre on the oncoming lane
+        car = msgspec.structs.replace(car, yaw=car.yaw + (math.pi / 2 if across else math.pi), length=4.5, width=1.8)
+        req = core.step(sc.frame(sc.ego_at(route, 5.0, v=0.0), tick=2 * k + 1, actors=[car]))
+        assert core.explain["passing"] is None, k
+    assert max(req.road.left) < width  # the opposite lane stays closed
+    # the same car standing in the ego's lane is passed (the rule above is about where its centre is)
+    for k in range(60, 110):
+        car = sc.actor(route, 35.0, 0.4, oid="trk-12", v=0.0)
+        car = msgspec.structs.replace(car, yaw=car.yaw + (math.pi / 2 if k % 4 == 0 else 0.0), length=4.5, width=1.8)
+        core.step(sc.frame(sc.ego_at(route, 5.0, v=0.0), tick=2 * k + 1, actors=[car]))
+    assert core.explain["passing"] == "trk-12"
+
+
 def test_a_slowly_creeping_car_is_never_taken_for_parked(core, route):
     # 0.6 m/s: under the speed tolerance, but it leaves its standing circle every ~2 s
     _approach_parked_car(core, route, 8.0, v_of=lambda k: 0.6, moving=0.6)
