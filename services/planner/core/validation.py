@@ -221,21 +221,29 @@ def _sum_finite(values) -> bool:
     return math.isfinite(sum(values))
 
 
+# (lower, upper, lower bound exclusive) of the ranged fields, shared by the vectorised and the field-by-field check
+_OBSTACLE_RANGES = {"v": (0.0, 100.0, False), "length": (0.0, 50.0, True), "width": (0.0, 10.0, True)}
+_HYPOTHESIS_RANGES = {"probability": (0.0, 1.0, False), "dt": (0.0, 10.0, True)}
+_OBSTACLE_FINITE = ("x", "y", "yaw", "a")
+
+
+def _in_ranges(items, ranges: dict) -> bool:
+    """All `items` have finite fields inside `ranges` (one array per field)."""
+    for f, (lo, hi, strict) in ranges.items():
+        col = np.array([getattr(it, f) for it in items], dtype=float)
+        low_ok = col > lo if strict else col >= lo
+        if not (np.isfinite(col).all() and low_ok.all() and (col <= hi).all()):
+            return False
+    return True
+
+
 def _obstacles_plausible(obstacles) -> bool:
     """Every check of `_check_obstacles` at once (a few array operations instead of one call per number)."""
-    scal = np.array([(ob.x, ob.y, ob.yaw, ob.a, ob.v, ob.length, ob.width) for ob in obstacles], dtype=float)
-    if not np.isfinite(scal).all():
-        return False
-    v, length, width = scal[:, 4], scal[:, 5], scal[:, 6]
-    if not ((v >= 0.0) & (v <= 100.0) & (length > 0.0) & (length <= 50.0) & (width > 0.0) & (width <= 10.0)).all():
+    scal = np.array([[getattr(ob, f) for f in _OBSTACLE_FINITE] for ob in obstacles], dtype=float)
+    if not np.isfinite(scal).all() or not _in_ranges(obstacles, _OBSTACLE_RANGES):
         return False
     preds = [pr for ob in obstacles for pr in ob.predictions]
-    if not preds:
-        return True
-    pd = np.array([(pr.probability, pr.dt) for pr in preds], dtype=float)
-    if not (
-        np.isfinite(pd).all() and ((pd[:, 0] >= 0.0) & (pd[:, 0] <= 1.0) & (pd[:, 1] > 0.0) & (pd[:, 1] <= 10.0)).all()
-    ):
+    if preds and not _in_ranges(preds, _HYPOTHESIS_RANGES):
         return False
     return all(
         pr.x
@@ -250,15 +258,14 @@ def _obstacles_plausible(obstacles) -> bool:
 def _check_obstacles(obstacles) -> None:
     """Obstacles field by field, in order: RequestError naming the first problem."""
     for i, ob in enumerate(obstacles):
-        for f in ("x", "y", "yaw", "a"):
+        for f in _OBSTACLE_FINITE:
             _range(f"obstacles[{i}].{f}", getattr(ob, f))
-        _range(f"obstacles[{i}].v", ob.v, 0.0, 100.0)
-        _range(f"obstacles[{i}].length", ob.length, 0.0, 50.0, strict_lo=True)
-        _range(f"obstacles[{i}].width", ob.width, 0.0, 10.0, strict_lo=True)
+        for f, (lo, hi, strict) in _OBSTACLE_RANGES.items():
+            _range(f"obstacles[{i}].{f}", getattr(ob, f), lo, hi, strict_lo=strict)
         for j, pr in enumerate(ob.predictions):
             name = f"obstacles[{i}].predictions[{j}]"
-            _range(f"{name}.probability", pr.probability, 0.0, 1.0)
-            _range(f"{name}.dt", pr.dt, 0.0, 10.0, strict_lo=True)
+            for f, (lo, hi, strict) in _HYPOTHESIS_RANGES.items():
+                _range(f"{name}.{f}", getattr(pr, f), lo, hi, strict_lo=strict)
             if not (len(pr.x) == len(pr.y) == len(pr.yaw)) or not pr.x:
                 raise RequestError(
                     "invalid_value",
