@@ -57,15 +57,16 @@ class Candidates:
         return self._rh[self.cl[rows]] + rel
 
 
-def combine(frame, sd, sdd, d_q, dd_q, ddd_q, cl, cq) -> Candidates:
+def combine(frame, sd, sdd, d_q, dd_q, ddd_q, cl, cq, *, lateral_per_candidate: bool = False) -> Candidates:
     """Candidates from the reference frame at the longitudinal profiles (ReferenceLine.sample_frame of s, each
-    (P, K)), s' and s'' (P, K), the lateral profiles d, d', d'' (Q, K) and the row indices cl, cq (N,)."""
+    (P, K)), s' and s'' (P, K), the lateral profiles d, d', d'' (Q, K) and the row indices cl, cq (N,).
+    `lateral_per_candidate`: the lateral arrays are already one row per candidate (cq = 0..N-1; low speed)."""
     rx, ry, rh, cos_p, sin_p, rk, rdk = frame
     # Longitudinal-only factors, once per profile (the left-to-right products of the formulas above).
     rdk_sd = rdk * sd
     rk2 = 2.0 * rk
     rk_sd_sd = rk * sd * sd
-    d, dd, ddd = d_q[cq], dd_q[cq], ddd_q[cq]
+    d, dd, ddd = (d_q, dd_q, ddd_q) if lateral_per_candidate else (d_q[cq], dd_q[cq], ddd_q[cq])
     cos_h, sin_h, k = cos_p[cl], sin_p[cl], rk[cl]
     s_dot = sd[cl]
     x = rx[cl] - d * sin_h

@@ -204,12 +204,24 @@ class _Context:
             & (tr.y.max(1) >= ry.min() - pad)
             & (tr.y.min(1) <= ry.max() + pad)
         )
-        idx = np.flatnonzero(near)
-        if idx.size:
-            window = max(self.st.s_dot, self.req.desired_speed) * self.p.lead_lookahead_time + 80.0
-            s, d = self.ref.project(tr.x[idx].ravel(), tr.y[idx].ravel(), exact=False, s_hint=self.st.s, window=window)
-            self.track_s[idx] = s.reshape(idx.size, K)
-            self.track_d[idx] = d.reshape(idx.size, K)
+        self._window = max(self.st.s_dot, self.req.desired_speed) * self.p.lead_lookahead_time + 80.0
+        # Every step of the vehicles' (and other non-pedestrian) tracks: lead, gap and merge rules use them over
+        # the horizon. Pedestrians' only at t = 0 (corridor and follower tests); the rest of a pedestrian's
+        # track on demand (`_along`, a pedestrian standing in the corridor as the lead). Each point is
+        # projected on its own, so the split changes no number.
+        walker = tr.kind == "pedestrian"
+        full, first = np.flatnonzero(near & ~walker), np.flatnonzero(near & walker)
+        self._projected = np.zeros(M, dtype=bool)
+        self._projected[full] = True
+        if full.size or first.size:
+            qx = np.concatenate([tr.x[full].ravel(), tr.x[first, 0]])
+            qy = np.concatenate([tr.y[full].ravel(), tr.y[first, 0]])
+            s, d = self.ref.project(qx, qy, exact=False, s_hint=self.st.s, window=self._window)
+            n = full.size * K
+            self.track_s[full] = s[:n].reshape(full.size, K)
+            self.track_d[full] = d[:n].reshape(full.size, K)
+            self.track_s[first, 0] = s[n:]
+            self.track_d[first, 0] = d[n:]
         # Same-direction (or stopped) tracks: candidates for lead and gap rules; oncoming and
         # crossing ones are left to the collision check.
         s0 = np.where(np.isfinite(self.track_s[:, 0]), self.track_s[:, 0], 0.0)
@@ -319,6 +331,11 @@ class _Context:
 
     def _along(self, m: int):
         """(s, s', s'') of track m at time T, by finite differences on the grid."""
+        if not self._projected[m] and np.isfinite(self.track_s[m, 0]):  # a pedestrian's: every step now
+            tr = self.tracks
+            s, d = self.ref.project(tr.x[m], tr.y[m], exact=False, s_hint=self.st.s, window=self._window)
+            self.track_s[m], self.track_d[m] = s, d
+            self._projected[m] = True
         s = self.track_s[m]
         v = np.gradient(s, self.dt)
         a = np.clip(np.gradient(v, self.dt), -8.0, 4.0)
@@ -574,7 +591,7 @@ class _Context:
             pd, pv_, pa, pj, cand_lat = lat
             d_q, dd_q, ddd_q, dddd_q = (q.astype(f32) for q in (pd, pv_, pa, pj))  # (Q, K)
         frame = self.ref_local.sample_frame(s_l)
-        cands = combine(frame, sd_l, sdd_l, d_q, dd_q, ddd_q, cand_lon, cand_lat)
+        cands = combine(frame, sd_l, sdd_l, d_q, dd_q, ddd_q, cand_lon, cand_lat, lateral_per_candidate=lat is None)
         v, a, kappa = cands.v, cands.a, cands.kappa
         t1 = time.perf_counter()
         n = cand_lon.size
@@ -672,13 +689,14 @@ class _Context:
         idx_T = np.clip(np.round(T / self.dt).astype(int), 0, self.K - 1)
         S = s[np.arange(s.shape[0]), idx_T] - st.s
         S_eff = np.maximum(S, 0.5)
-        c = poly.quintic(st.d, d_s0, 0.0, cand_d, 0.0, 0.0, S_eff)
-        sigma = np.clip(s - st.s, 0.0, None)
+        # The coefficients in float64 (S^-5 terms), the (N, K) evaluation in float32 like every other hot array.
+        c = poly.quintic(st.d, d_s0, 0.0, cand_d, 0.0, 0.0, S_eff.astype(float)).astype(np.float32)
+        sigma = np.clip(s - np.float32(st.s), np.float32(0.0), None)
         d, d1, d2, d3 = _eval_per_row(c, S_eff, sigma)
         dd = d1 * sd
         ddd = d2 * sd**2 + d1 * sdd
-        dddd = d3 * sd**3 + 3.0 * d2 * sd * sdd + d1 * sddd
-        J_d = np.sum(dddd[:, :-1] ** 2, axis=1) * self.dt
+        dddd = d3 * sd**3 + np.float32(3.0) * d2 * sd * sdd + d1 * sddd
+        J_d = np.sum(dddd[:, :-1].astype(float) ** 2, axis=1) * self.dt
         return d, dd, ddd, dddd, J_d
 
     def _fill_standstill_yaw(self, yaw, v):
@@ -846,10 +864,12 @@ def _eval_per_row(c: np.ndarray, S: np.ndarray, sigma: np.ndarray):
     past = sigma > S[:, None]
     c0, c1, c2, c3, c4, c5 = (c[:, k, None] for k in range(6))
     pos = c0 + u * (c1 + u * (c2 + u * (c3 + u * (c4 + u * c5))))
-    d1 = c1 + u * (2 * c2 + u * (3 * c3 + u * (4 * c4 + u * 5 * c5)))
-    d2 = 2 * c2 + u * (6 * c3 + u * (12 * c4 + u * 20 * c5))
-    d3 = 6 * c3 + u * (24 * c4 + u * 60 * c5)
-    return pos, np.where(past, 0.0, d1), np.where(past, 0.0, d2), np.where(past, 0.0, d3)
+    # derivative coefficients per row first: (N, 1) products, not (N, K) ones
+    d1 = c1 + u * (2 * c2 + u * (3 * c3 + u * (4 * c4 + u * (5 * c5))))
+    d2 = 2 * c2 + u * (6 * c3 + u * (12 * c4 + u * (20 * c5)))
+    d3 = 6 * c3 + u * (24 * c4 + u * (60 * c5))
+    zero = np.zeros((), dtype=pos.dtype)
+    return pos, np.where(past, zero, d1), np.where(past, zero, d2), np.where(past, zero, d3)
 
 
 def _braking_rollout(c: CartesianState, t: np.ndarray, decel: float, jerk: float):
