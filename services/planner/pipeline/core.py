@@ -44,7 +44,9 @@ of the request is made of, and why:
   width + `crosswalk_corridor_m`) or walking towards it and due within `crosswalk_clear_s`; sent as
   `crosswalk` (held when the planner can stop comfortably, dropped once committed). The `goal` stop
   sits just past the route's end (front bumper half a length + 1 m beyond it).
-* **obstacles**: `GroundTruth.actors` within `obstacle_radius_m`, nearest first, constant velocity
+* **obstacles**: `GroundTruth.actors` within `obstacle_radius_m` that can come within
+  `obstacle_clearance_m` of the band the candidates can occupy (road bounds + half the ego's diagonal)
+  over the horizon (`_can_meet`), nearest first, constant velocity
   (no hypotheses) unless a prediction set is given and fresh (sim time, `max_prediction_age_s`); its
   samples are re-timed to start at the request's stamp.
 * **desired speed**: min(the route's OpenDRIVE speed limit at the ego, `speed_cap`).
@@ -130,6 +132,14 @@ class CoreConfig:
     path_spacing_m: float = field(default=1.0, metadata=about("reference point spacing, m", positive))
     obstacle_radius_m: float = field(
         default=80.0, metadata=about("actors farther from the ego are left out, m", positive)
+    )
+    obstacle_clearance_m: float = field(
+        default=3.0,
+        metadata=about(
+            "actors whose box stays this much farther than any candidate can reach over the horizon are left "
+            "out (their motion over the horizon from their hypotheses or constant velocity), m",
+            at_least(0.0),
+        ),
     )
     pass_kinds: list[str] = field(
         default_factory=lambda: ["static"],
@@ -877,7 +887,8 @@ class PipelineCore:
         if fetch_predictions is not None:
             found = fetch_predictions()
             predictions, predictions_stamp = found if found is not None else (None, None)
-        obstacles, predicted = self._obstacles(gt, predictions, predictions_stamp)
+        reach = max(float(np.max(np.abs(left))), float(np.max(np.abs(right))))
+        obstacles, predicted = self._obstacles(gt, predictions, predictions_stamp, (px, py, reach))
         previous = self._previous
         if previous is not None and not (previous.stamp <= gt.stamp <= previous.stamp + previous.t[-1]):
             previous = None
@@ -1336,8 +1347,9 @@ class PipelineCore:
         return True
 
     # -- obstacles ---------------------------------------------------------------------------
-    def _obstacles(self, gt: GroundTruth, predictions, predictions_stamp):
-        """Actors near the ego as Obstacles (nearest first); hypotheses from a fresh prediction set."""
+    def _obstacles(self, gt: GroundTruth, predictions, predictions_stamp, corridor=None):
+        """Actors near the ego that can meet its candidates, as Obstacles (nearest first); hypotheses from a
+        fresh prediction set. `corridor` = (path x, path y, the road bounds' largest |offset|, m)."""
         cfg, ego = self.config, gt.ego
         fresh = None
         if predictions is not None:
@@ -1350,6 +1362,9 @@ class PipelineCore:
             dist = math.hypot(a.x - ego.x, a.y - ego.y)
             if dist <= cfg.obstacle_radius_m:
                 near.append((dist, a))
+        if corridor is not None and near:
+            keep = self._can_meet([a for _, a in near], fresh[0] if fresh else {}, ego, *corridor)
+            near = [item for item, k in zip(near, keep, strict=True) if k]
         near.sort(key=lambda item: item[0])
         out, predicted = [], 0
         for _, a in near[:MAX_OBSTACLES]:
@@ -1377,6 +1392,53 @@ class PipelineCore:
                 )
             )
         return out, predicted if fresh is not None else None
+
+    def _can_meet(self, actors: list[Actor], hypotheses: Mapping, ego: EgoTruth, px, py, bound: float) -> np.ndarray:
+        """Which actors can come near enough to the ego's candidates to matter over the horizon (bool per actor).
+
+        Every candidate keeps the ego's edges within the road bounds, so it stays within `bound` + half the
+        ego's diagonal of the reference path (or as far as the ego already is, if farther). An actor whose
+        box, moved as far as it can go over the horizon, stays `obstacle_clearance_m` clear of that band
+        cannot collide with any candidate nor be a lead or a merge gap: it is left out of the request (in a
+        junction full of pedestrians, three quarters of the actors within `obstacle_radius_m`). How far it
+        can go: the farthest sample of its hypotheses from where it is (with their last speed to the end
+        of the horizon), or |v| * horizon at constant velocity, as the planner would move it.
+        """
+        cfg = self.config
+        line = np.column_stack([np.asarray(px, dtype=float), np.asarray(py, dtype=float)])
+        ax = np.array([a.x for a in actors] + [ego.x])
+        ay = np.array([a.y for a in actors] + [ego.y])
+        dist, _ = _distance_to_polyline(ax, ay, line)
+        half_ego = 0.5 * math.hypot(ego.length, ego.width)
+        band = max(bound, float(dist[-1])) + half_ego
+        size = np.array([0.5 * math.hypot(a.length, a.width) for a in actors])
+        gap = dist[:-1] - band - size - cfg.obstacle_clearance_m  # > 0: clear of the band now
+        keep = gap <= 0.0
+        horizon = cfg.horizon_s + cfg.max_prediction_age_s  # hypotheses are re-timed by up to their age
+        far = np.flatnonzero(~keep)
+        reach = np.array([0.0 if actors[i].kind == "static" else abs(actors[i].v) * horizon for i in far])
+        groups: dict[tuple[int, float], list] = {}  # hypotheses of one length and spacing: (row in far, h)
+        for j, i in enumerate(far):
+            hyps = hypotheses.get(actors[i].id)
+            if hyps:
+                reach[j] = 0.0
+                for h in hyps:
+                    n = min(len(h.x), len(h.y))
+                    if n:
+                        groups.setdefault((n, float(h.dt)), []).append((j, h))
+        for (n, dt), items in groups.items():
+            rows = np.array([j for j, _ in items])
+            hx = np.array([h.x[:n] for _, h in items], dtype=float)  # (G, n)
+            hy = np.array([h.y[:n] for _, h in items], dtype=float)
+            x0, y0 = ax[far[rows]][:, None], ay[far[rows]][:, None]
+            farthest = np.max(np.hypot(hx - x0, hy - y0), axis=1)
+            if n >= 2 and dt > 0:  # on at its last speed to the end of the horizon, as the planner extrapolates
+                farthest += (
+                    np.hypot(hx[:, -1] - hx[:, -2], hy[:, -1] - hy[:, -2]) / dt * max(0.0, horizon - dt * (n - 1))
+                )
+            np.maximum.at(reach, rows, farthest)
+        keep[far] = gap[far] <= reach
+        return keep
 
 
 def _retime(hypotheses: Sequence[Prediction], age: float) -> list[Prediction]:

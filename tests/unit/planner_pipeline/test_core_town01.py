@@ -311,6 +311,37 @@ def test_actors_become_obstacles_within_the_radius(core, route):
     assert sc.plan(req).status == "ok"
 
 
+def test_actors_that_cannot_reach_the_candidates_within_the_horizon_are_left_out(town01, core, route):
+    """Only actors that can come near the band the ego's candidates can occupy go into the request."""
+    ego = sc.ego_at(route, 10.0, v=8.0)
+
+    def towards_path(a):  # on the path's left, heading right: straight at it
+        return msgspec.structs.replace(a, yaw=a.yaw - math.pi / 2)
+
+    actors = [
+        sc.actor(route, 40.0, 25.0, kind="pedestrian", oid="ped_standing", length=0.5, width=0.5),
+        towards_path(sc.actor(route, 40.0, 25.0, kind="pedestrian", oid="ped_walking", v=1.5, length=0.5, width=0.5)),
+        towards_path(sc.actor(route, 45.0, 30.0, oid="car_coming", v=8.0)),
+        sc.actor(route, 45.0, 30.0, kind="pedestrian", oid="ped_predicted", length=0.5, width=0.5),
+        sc.actor(route, 30.0, 6.0, kind="pedestrian", oid="ped_near", length=0.5, width=0.5),
+    ]
+    gt = sc.frame(ego, tick=20, stamp=1.0, actors=actors)
+    # ped_predicted stands now, but its hypothesis runs onto the path within the horizon.
+    p = actors[3]
+    t = np.linspace(0.0, 1.0, 50)
+    x0, y0 = sc.pose(route, 45.0)[:2]
+    runs_in = Prediction(
+        probability=0.8, dt=0.1, x=(p.x + t * (x0 - p.x)).tolist(), y=(p.y + t * (y0 - p.y)).tolist(), yaw=[0.0] * 50
+    )
+    req = core.step(gt, predictions={"ped_predicted": [runs_in]}, predictions_stamp=1.0)
+    ids = {ob.id for ob in req.obstacles}
+    # 25 m aside: standing, or walking 7.5 m in 5 s, it stays clear; the car covers 40 m; the hypothesis
+    # reaches the path; 6 m aside is within the clearance of the band (road bounds + half the ego's diagonal).
+    assert ids == {"car_coming", "ped_predicted", "ped_near"}, ids
+    every = PipelineCore(town01, route, CoreConfig(obstacle_clearance_m=1000.0))
+    assert {ob.id for ob in every.step(gt).obstacles} == {a.id for a in actors}  # a huge clearance keeps all
+
+
 def _hypothesis(a, dt=0.1, n=50):
     t = dt * np.arange(n)
     return Prediction(
