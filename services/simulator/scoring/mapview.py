@@ -102,7 +102,7 @@ class MapView:
         self.route_lanes = {k for k in (LaneKey.parse(t) for t in route_lanes) if k is not None}
         self._has_parking = any(l.type in PARKING for l in road_map.lanes.values())
         self._stop_signs: tuple[StopSign, ...] | None = None
-        self._stop_lines: dict[tuple, tuple[StopLine, ...]] = {}
+        self._stop_lines: dict[tuple, tuple[tuple[StopLine, ...], tuple[float, float] | None]] = {}
 
     def _waypoint(self, m: LaneMatch) -> Waypoint:
         lane = self.map.lanes[m.key]
@@ -178,10 +178,24 @@ class MapView:
 
     def stop_lines(self, light: TrafficLight) -> tuple[StopLine, ...]:
         """Stop-line segments of a light (cached per light id, stop points and lanes)."""
+        return self._stop_area(light)[0]
+
+    def stop_lines_centre(self, light: TrafficLight) -> tuple[float, float] | None:
+        """The mean of the midpoints of a light's stop lines (None without lines; cached like `stop_lines`)."""
+        return self._stop_area(light)[1]
+
+    def _stop_area(self, light: TrafficLight) -> tuple[tuple[StopLine, ...], tuple[float, float] | None]:
         cache_key = (light.id, tuple(light.stop_x), tuple(light.stop_y), tuple(light.lanes))
-        if cache_key not in self._stop_lines:
-            self._stop_lines[cache_key] = tuple(self._build_stop_lines(light))
-        return self._stop_lines[cache_key]
+        area = self._stop_lines.get(cache_key)
+        if area is None:
+            lines = tuple(self._build_stop_lines(light))
+            centre = None
+            if lines:
+                cx = sum(0.5 * (l.left[0] + l.right[0]) for l in lines) / len(lines)
+                cy = sum(0.5 * (l.left[1] + l.right[1]) for l in lines) / len(lines)
+                centre = (cx, cy)
+            area = self._stop_lines[cache_key] = (lines, centre)
+        return area
 
     def _build_stop_lines(self, light: TrafficLight) -> list[StopLine]:
         keys = [LaneKey.parse(t) for t in light.lanes]

@@ -372,13 +372,12 @@ class RedLightRule:
         for light in f.lights:
             if self.last_red_light_id is not None and light.id == self.last_red_light_id:
                 continue
+            centre = self.view.stop_lines_centre(light)
+            if centre is None:
+                continue
+            if math.hypot(centre[0] - ego.x, centre[1] - ego.y) > DISTANCE_LIGHT or light.state != "red":
+                continue
             lines = self.view.stop_lines(light)
-            if not lines:
-                continue
-            cx = sum(0.5 * (l.left[0] + l.right[0]) for l in lines) / len(lines)
-            cy = sum(0.5 * (l.left[1] + l.right[1]) for l in lines) / len(lines)
-            if math.hypot(cx - ego.x, cy - ego.y) > DISTANCE_LIGHT or light.state != "red":
-                continue
             tail_wp = tail_wp or self.view.waypoint(*tail_far)
             if tail_wp is None:
                 continue
