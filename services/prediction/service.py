@@ -29,6 +29,7 @@ from schemas.camera import LightObservations
 from schemas.perception import TrackedObjects
 from schemas.session import AgentCommand, GroundTruth, ObjectPrediction, PredictionSet
 from services.perception.world_view import PerceptionFeed
+from services.planner.pipeline.held import HeldFrames
 from services.prediction.config import SERVICE, PredictionConfig
 from services.prediction.predictor import Predictor
 
@@ -46,32 +47,6 @@ def prediction_set(
     return PredictionSet(
         session=gt.session, tick=gt.tick, stamp=gt.stamp, source=source, objects=objects, skipped=skipped
     )
-
-
-class HeldFrames:
-    """Which frames the pipeline will hold (and so reads no predictions for), from its commands (pure)."""
-
-    def __init__(self, enabled: bool = True) -> None:
-        self.enabled = enabled
-        self._fresh: dict[int, bool] = {}  # tick -> its command was a fresh plan
-        self.skipped = 0
-
-    def on_command(self, cmd: AgentCommand) -> None:
-        fresh = cmd.status == "ok" and not cmd.note
-        if fresh and self._fresh.get(cmd.tick - 1):  # planned right after a plan: the pipeline replans every frame
-            if self.enabled:
-                log.info("the pipeline plans consecutive frames: predicting every frame")
-            self.enabled = False
-        self._fresh[cmd.tick] = fresh
-        for old in [t for t in self._fresh if t < cmd.tick - 4]:
-            del self._fresh[old]
-
-    def held(self, gt: GroundTruth) -> bool:
-        """True when frame `gt` follows a fresh plan (the pipeline holds it); unknown commands: False."""
-        if self.enabled and self._fresh.get(gt.tick - 1, False):
-            self.skipped += 1
-            return True
-        return False
 
 
 def main(config: PredictionConfig) -> int:
@@ -148,7 +123,12 @@ def main(config: PredictionConfig) -> int:
             if config.objects_source == "auto" and bus.alive_instances(rt.session, "perception", timeout=1.0):
                 use_perception[0] = True
         if config.skip_held_frames:
-            rt.subscribe(keys.session_agent_trajectory(config.session), AgentCommand, held.on_command)
+
+            def on_command(cmd: AgentCommand) -> None:
+                if held.on_command(cmd):
+                    log.info("the pipeline plans consecutive frames: predicting every frame")
+
+            rt.subscribe(keys.session_agent_trajectory(config.session), AgentCommand, on_command)
         rt.subscribe(keys.session_ground_truth(config.session), GroundTruth, on_gt)
         worker = threading.Thread(target=work, name="prediction-worker", daemon=True)
         worker.start()

@@ -33,6 +33,7 @@ from schemas import keys
 from schemas.common import ErrorInfo
 from schemas.navigation import GnssFix, ImuSample, SpeedSample
 from schemas.session import AgentCommand, MapReply, Metrics
+from services.planner.pipeline.held import HeldFrames
 from services.simulator.config import SERVICE, SimulatorConfig
 from services.simulator.run import SimRun
 from services.simulator.world.scenario import ScenarioError, load_scenario
@@ -129,7 +130,16 @@ def run_session(run: SimRun, rt: bus.ServiceRuntime, config: SimulatorConfig) ->
     sensors = _perception_sensors(run, rt, config)
     rt.publisher(keys.session_route(sid), block=True).put(run.route)
     box = CommandBox()
-    rt.subscribe(keys.session_agent_trajectory(sid), AgentCommand, box.put)
+    held = HeldFrames()
+
+    def on_command(command: AgentCommand) -> None:
+        box.put(command)
+        if held.on_command(command):
+            log.info(
+                "the agent plans consecutive ticks: the NPCs are stepped after %g s of waiting", config.prestep_after_s
+            )
+
+    rt.subscribe(keys.session_agent_trajectory(sid), AgentCommand, on_command)
     token = rt.declare_alive()
     log.info(
         "session %s: %s seed %d, route %.0f m; alive at %s", sid, run.scenario.name, run.seed, run.route.length, token
@@ -150,7 +160,10 @@ def run_session(run: SimRun, rt: bus.ServiceRuntime, config: SimulatorConfig) ->
                 publish()
         if config.lockstep:
             # Score frame k while the agent works on it (off the critical path); the frame that ends the
-            # route is thus published once as 'running' before the final 'finished' tick.
+            # route is thus published once as 'running' before the final 'finished' tick. A frame the
+            # pipeline holds is answered in ~1 ms: step the NPCs first, so that its answer finds them done.
+            if held.held(run.ground_truth()):
+                run.prestep()
             run.score_pending()
             if run.finished:
                 break

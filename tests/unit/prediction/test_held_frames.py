@@ -1,10 +1,11 @@
-"""The prediction service skips the frames the pipeline holds (services/prediction/service.py HeldFrames)."""
+"""The frames the pipeline holds, from its commands (services/planner/pipeline/held.py), as the prediction service
+and the simulator read them."""
 
 from __future__ import annotations
 
 from schemas.planner import Trajectory
 from schemas.session import AgentCommand, EgoTruth, GroundTruth
-from services.prediction.service import HeldFrames
+from services.planner.pipeline.held import HeldFrames
 
 TRAJ = Trajectory(t=[0.0], x=[0.0], y=[0.0], yaw=[0.0], v=[0.0], a=[0.0], kappa=[0.0])
 
@@ -35,8 +36,8 @@ def test_only_the_frame_after_a_fresh_plan_is_skipped():
 def test_turns_itself_off_when_the_pipeline_plans_every_frame():
     held = HeldFrames()
     held.on_command(_command(0))
-    held.on_command(_command(1))  # planned right after a plan: a replan period of one tick
-    assert not held.held(_frame(2))
+    assert held.on_command(_command(1))  # planned right after a plan: a replan period of one tick
+    assert not held.held(_frame(2)) and not held.will_hold(2)
     assert not held.enabled
 
 
