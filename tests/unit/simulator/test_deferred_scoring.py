@@ -62,3 +62,30 @@ def test_unscored_frame_lags_until_score_pending():
     assert run.keeper.metrics().sim_time > before
     run.score_pending()  # idempotent
     assert run.keeper.metrics().sim_time == pytest.approx(before + 0.05)
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("name", ["static_obstacle", "junction_pedestrians"])
+def test_stepping_the_npcs_before_scoring_changes_no_score(name):
+    """The service steps the NPCs before scoring a frame the pipeline will hold (`World.prestep`): the
+    scoring reads the published frame, not the world, so every frame and score stays the same."""
+    scenario = load_scenario(f"{SCENARIO_DIR}/{name}.yaml")
+    plain, early = SimRun(scenario, 1), SimRun(scenario, 1)
+    agent_plain, agent_early = _agent(plain), _agent(early)
+    for k in range(TICKS):
+        plain.score_pending()
+        if k % 2:
+            early.prestep()  # before scoring, as on a held frame
+        early.score_pending()
+        if k % 2 == 0:
+            early.prestep()  # after, as on a planned one
+        assert _strip(early.keeper.metrics()) == _strip(plain.keeper.metrics())  # both frames scored here
+        assert early.finished == plain.finished
+        if plain.finished:
+            break
+        cmd = agent_plain(plain.ground_truth())
+        assert msgspec.to_builtins(agent_early(early.ground_truth())) == msgspec.to_builtins(cmd)
+        plain.advance(cmd, defer_score=True)
+        early.advance(cmd, defer_score=True)
+        assert msgspec.msgpack.encode(early.ground_truth()) == msgspec.msgpack.encode(plain.ground_truth())
+    assert plain.keeper.metrics().sim_time > 5.0, "long enough to mean something"
