@@ -715,10 +715,13 @@ class _Context:
         """Any vehicle edge outside the road bounds (and not already so at t = 0)."""
         road = self.req.road
         ext = np.abs(0.5 * self.ego_len * sin_rel) + np.abs(0.5 * self.ego_wid * cos_rel)
-        per_point = isinstance(road.left, list) or isinstance(road.right, list)
-        s = s_lon[cand_lon] if per_point else None
-        left = road.left if not isinstance(road.left, list) else self.ref.interpolate_per_point(road.left, s)
-        right = road.right if not isinstance(road.right, list) else self.ref.interpolate_per_point(road.right, s)
+        # Per-point bounds at each longitudinal profile's s (P, K), then per candidate: the same numbers as
+        # interpolating at every candidate's s, for a fraction of the work.
+        left, right = road.left, road.right
+        if isinstance(left, list):
+            left = self.ref.interpolate_per_point(left, s_lon)[cand_lon]
+        if isinstance(right, list):
+            right = self.ref.interpolate_per_point(right, s_lon)[cand_lon]
         over_l = d + ext - left
         over_r = right - (d - ext)
         tol_l = np.maximum(over_l[:, :1], 0.0) + 1e-3
