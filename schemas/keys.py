@@ -2,6 +2,7 @@
 
 Layout:
   paas/planner/plan                      queryable: PlanRequest -> PlanReply
+  paas/bench/floor                       queryable of `paas bench planner`'s Zenoh floor (bytes -> bytes)
   paas/alive/<service>/<instance>        liveliness token of every running service
   paas/session/<id>/...                  one simulation session (clock, map, ground truth, ...)
 """
@@ -14,6 +15,9 @@ ROOT = "paas"
 
 PLANNER_PLAN = f"{ROOT}/planner/plan"
 """Queryable of every planner replica (declared identically, not `complete`)."""
+
+BENCH_FLOOR = f"{ROOT}/bench/floor"
+"""Queryable of the round-trip benchmark's floor server: waits a fixed time, answers fixed bytes."""
 
 ALIVE_PREFIX = f"{ROOT}/alive"
 ALIVE_ALL = f"{ALIVE_PREFIX}/**"

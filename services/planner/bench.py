@@ -92,7 +92,32 @@ def bench_core(cycles: int, warmup: int = 5) -> list[dict]:
     return rows
 
 
-def bench_round_trip(queries: int) -> dict:
+FLOOR_SERVICE, FLOOR_INSTANCE = "bench-floor", "floor"
+
+
+def serve_floor(endpoint: str, wait_ms: float, reply_bytes: int) -> int:
+    """The floor's server process: every query on keys.BENCH_FLOOR is answered with `reply_bytes` bytes after
+    a busy wait of `wait_ms` (a planner replica that neither decodes, validates, plans nor encodes; the same
+    `paas.bus.Served` queryable and session set-up). Runs until SIGTERM."""
+    from paas import bus
+    from schemas import keys
+
+    reply = bytes(reply_bytes)
+
+    def handle(_payload: bytes) -> bytes:
+        end = time.perf_counter() + wait_ms / 1e3
+        while time.perf_counter() < end:  # busy, as the planner's compute keeps its core busy
+            pass
+        return reply
+
+    with bus.ServiceRuntime(FLOOR_SERVICE, FLOOR_INSTANCE, connect=[endpoint]) as rt:
+        rt.serve(keys.BENCH_FLOOR, handle, lambda _exc: b"")
+        rt.declare_alive()
+        rt.wait()
+    return 0
+
+
+def bench_round_trip(queries: int, *, floor: bool = True, block: int = 50) -> dict:
     """Round trip of real queries router -> planner process -> client, minus the planner's compute.
 
     `compute_ms` is the planner's own time from receipt of the payload to the plan (request decode and
@@ -100,28 +125,77 @@ def bench_round_trip(queries: int) -> dict:
     request encoding, the query (transport both ways through the router, the adapter, the planner), and
     the client's reply decoding; the overhead is round trip - compute_ms."""
     from paas import bus
-    from paas.launcher import running_services
+    from paas.launcher import ServiceProcess, paas_command, running_services
+    from schemas import keys
     from schemas.planner import PlanReply
     from services.planner.client import PlannerClient
 
     req = standard_request(10)
     with running_services(planners=1) as stack, PlannerClient(connect=[stack.endpoint], timeout=5.0) as client:
-        for _ in range(20):
-            client.plan(req)
-        rtt, compute, enc, dec = [], [], [], []
-        for _ in range(queries):
-            t0 = time.perf_counter()
-            payload = bus.encode(req)
-            t1 = time.perf_counter()
-            raw = client.plan_raw(payload)
-            t2 = time.perf_counter()
-            reply = bus.decode(raw, PlanReply)
-            t3 = time.perf_counter()
-            rtt.append((t3 - t0) * 1e3)
-            enc.append((t1 - t0) * 1e3)
-            dec.append((t3 - t2) * 1e3)
-            compute.append(reply.stats.compute_ms)
+        warm = [client.plan(req).stats.compute_ms for _ in range(20)]
+        payload = bus.encode(req)
+        raw = client.plan_raw(payload)
+        floor_proc = floor_querier = None
+        if floor:
+            # The floor waits as long as the planner computes and answers as many bytes: what is left of the
+            # round trip is Zenoh's (two hops through the router, the wake-ups) and the adapters'.
+            wait_ms = statistics.median(warm)
+            floor_proc = ServiceProcess(
+                "bench-floor",
+                paas_command(
+                    "bench",
+                    "planner",
+                    "--serve-floor",
+                    stack.endpoint,
+                    "--floor-wait-ms",
+                    f"{wait_ms:.3f}",
+                    "--floor-reply-bytes",
+                    str(len(raw)),
+                ),
+            )
+            stack.watch.wait_for(keys.alive(FLOOR_SERVICE, FLOOR_INSTANCE), timeout=15.0, proc=floor_proc)
+            floor_querier = bus.FirstReplyQuerier(client.session, keys.BENCH_FLOOR, timeout=5.0)
+            for _ in range(20):
+                floor_querier.ask(payload)
+        rtt, compute, enc, dec, floor_rtt = [], [], [], [], []
+        try:
+            done = 0
+            while done < queries:  # blocks of planner and floor queries in turn: the same machine state
+                for _ in range(min(block, queries - done)):
+                    t0 = time.perf_counter()
+                    payload = bus.encode(req)
+                    t1 = time.perf_counter()
+                    raw = client.plan_raw(payload)
+                    t2 = time.perf_counter()
+                    reply = bus.decode(raw, PlanReply)
+                    t3 = time.perf_counter()
+                    rtt.append((t3 - t0) * 1e3)
+                    enc.append((t1 - t0) * 1e3)
+                    dec.append((t3 - t2) * 1e3)
+                    compute.append(reply.stats.compute_ms)
+                if floor_querier is not None:
+                    for _ in range(min(block, queries - done)):
+                        t0 = time.perf_counter()
+                        floor_querier.ask(payload)
+                        floor_rtt.append((time.perf_counter() - t0) * 1e3)
+                done += min(block, queries - done)
+        finally:
+            if floor_querier is not None:
+                floor_querier.undeclare()
+            if floor_proc is not None:
+                floor_proc.stop()
+                floor_proc.cleanup()
     overhead = np.asarray(rtt) - np.asarray(compute)
+    floor_part = {}
+    if floor_rtt:
+        floor_over = np.asarray(floor_rtt) - wait_ms
+        floor_part = {
+            "floor_wait_ms": round(wait_ms, 3),
+            "floor_overhead_p10_ms": round(percentile(floor_over, 10), 3),
+            "floor_overhead_p50_ms": round(percentile(floor_over, 50), 3),
+            "floor_overhead_p90_ms": round(percentile(floor_over, 90), 3),
+            "floor_overhead_p99_ms": round(percentile(floor_over, 99), 3),
+        }
     return {
         "queries": queries,
         "request_bytes": len(payload),
@@ -136,6 +210,7 @@ def bench_round_trip(queries: int) -> dict:
         "client_encode_p50_ms": round(percentile(enc, 50), 3),
         "client_decode_p50_ms": round(percentile(dec, 50), 3),
         "load_average_1min": round(os.getloadavg()[0], 2),
+        **floor_part,
     }
 
 
@@ -156,6 +231,15 @@ def print_table(result: dict, out=sys.stdout) -> None:
             " (~0.04 ms) not",
             file=out,
         )
+        if "floor_overhead_p50_ms" in rt:
+            print(
+                f"Zenoh floor (the same router, request and reply sizes; a server that only busy-waits"
+                f" {rt['floor_wait_ms']:.2f} ms, the planner's median compute): overhead p50"
+                f" {rt['floor_overhead_p50_ms']:.2f} ms (p10 {rt['floor_overhead_p10_ms']:.2f}, p90"
+                f" {rt['floor_overhead_p90_ms']:.2f}), p99 {rt['floor_overhead_p99_ms']:.2f} ms; the planner's own share"
+                f" of the overhead p50: {rt['overhead_p50_ms'] - rt['floor_overhead_p50_ms']:.2f} ms",
+                file=out,
+            )
 
 
 def print_core(result: dict, out=sys.stdout) -> None:
@@ -189,12 +273,18 @@ def main(argv: list[str] | None = None) -> int:
     only = ap.add_mutually_exclusive_group()
     only.add_argument("--no-round-trip", action="store_true", help="skip the Zenoh round-trip measurement")
     only.add_argument("--round-trip-only", action="store_true", help="only the Zenoh round-trip measurement")
+    ap.add_argument("--no-floor", action="store_true", help="skip the Zenoh floor beside the round trip")
+    ap.add_argument("--serve-floor", metavar="ENDPOINT", help=argparse.SUPPRESS)  # the floor's own process
+    ap.add_argument("--floor-wait-ms", type=float, default=0.0, help=argparse.SUPPRESS)
+    ap.add_argument("--floor-reply-bytes", type=int, default=0, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.serve_floor:
+        return serve_floor(args.serve_floor, args.floor_wait_ms, args.floor_reply_bytes)
     tune_allocator()
     result = {"cpu": cpu_model(), "cores": os.cpu_count(), "cycles": args.cycles}
     result["core"] = [] if args.round_trip_only else bench_core(args.cycles)
     if not args.no_round_trip:
-        result["round_trip"] = bench_round_trip(args.queries)
+        result["round_trip"] = bench_round_trip(args.queries, floor=not args.no_floor)
     if args.json:
         print(json.dumps(result, indent=2))
     else:
