@@ -394,10 +394,16 @@ class FirstReplyQuerier:
             kwargs["target"] = target
         self._querier = session.declare_querier(key, **kwargs)
 
-    def ask(self, payload: bytes | Any = b"") -> bytes:
-        """Send one query; the first ok reply's payload as soon as it arrives (the rest of the stream is dropped)."""
+    def ask(self, payload: bytes | Any = b"", *, sent: Callable[[], None] | None = None) -> bytes:
+        """Send one query; the first ok reply's payload as soon as it arrives (the rest of the stream is dropped).
+
+        `sent()`, if given, runs once the query has left and before the wait for its reply (work that can
+        overlap the answer's computation, e.g. recording the request)."""
         errors = []
-        for reply in self._querier.get(payload=_as_payload(payload)):
+        replies = self._querier.get(payload=_as_payload(payload))
+        if sent is not None:
+            sent()
+        for reply in replies:
             ok = reply.ok
             if ok is not None:
                 return _payload_bytes(ok.payload)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import msgspec
@@ -53,13 +53,20 @@ class PlannerClient:
         # one declared querier for the plan key: less client work per query than session.get (paas.bus)
         self._querier = bus.FirstReplyQuerier(session, keys.PLANNER_PLAN, timeout=timeout)
 
-    def plan_raw(self, payload: bytes, timeout: float | None = None) -> bytes:
-        """Send request bytes as they are; returns the reply bytes of the first replica that answered."""
+    def plan_raw(
+        self, payload: bytes, timeout: float | None = None, *, sent: Callable[[], None] | None = None
+    ) -> bytes:
+        """Send request bytes as they are; returns the reply bytes of the first replica that answered.
+
+        `sent()` runs once the request has left, while the planner works (with a `timeout` other than the
+        client's own: just before sending)."""
         timeout = self.timeout if timeout is None else timeout
         try:
             # the first ok reply, without waiting for the rest of the stream (replicas that let it go)
             if timeout == self._querier.timeout:
-                return self._querier.ask(payload)
+                return self._querier.ask(payload, sent=sent)
+            if sent is not None:
+                sent()
             return bus.query_first(self.session, keys.PLANNER_PLAN, payload, timeout=timeout).payload
         except bus.NoReplyError as exc:
             raise PlannerUnavailable(f"no planner serves {keys.PLANNER_PLAN}") from exc

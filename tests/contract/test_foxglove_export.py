@@ -69,6 +69,8 @@ def test_export_writes_foxglove_schemas_with_one_message_per_source_frame(record
     assert done.returncode == 0, done.stderr[-3000:]
     truths, requests = messages_of_type(recording, GroundTruth), messages_of_type(recording, PlanRequest)
     replies = messages_of_type(recording, PlanReply)
+    # the pipeline publishes every request (while the planner works on it) and the reply as it came
+    assert requests and [r.request_id for r in requests] == [r.request_id for r in replies]
     prediction_sets = messages_of_type(recording, PredictionSet)
     with open(out, "rb") as f:
         reader = make_reader(f)

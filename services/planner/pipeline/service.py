@@ -27,6 +27,8 @@ import logging
 import threading
 import time
 
+import msgspec
+
 from paas import bus
 from paas.log import setup_logging
 from paas.maps import RoadMap, parse_xodr
@@ -34,9 +36,10 @@ from schemas import keys
 from schemas.camera import LightObservations
 from schemas.navigation import EgoEstimate
 from schemas.perception import TrackedObjects
+from schemas.planner import PlanReply, PlanRequest
 from schemas.session import AgentCommand, GroundTruth, PredictionSet, Route, Tick
 from services.perception.world_view import PerceptionFeed
-from services.planner.client import PlannerClient
+from services.planner.client import PlannerClient, PlannerError
 from services.planner.pipeline.agent import PipelineAgent
 from services.planner.pipeline.baseline import baseline_plan
 from services.planner.pipeline.config import SERVICE, PipelineConfig
@@ -212,6 +215,24 @@ class Pipeline:
             except Exception:
                 log.exception("tick %d: could not answer", gt.tick)
 
+    def _plan(self, request: PlanRequest) -> PlanReply:
+        """Ask the planner; the request's bytes (encoded once) are published on the session while it plans,
+        and the reply's bytes as they came."""
+        payload = bus.encode(request)
+
+        def sent() -> None:
+            try:
+                self.req_pub.put(payload)
+            except Exception:
+                log.exception("request %s: could not publish it", request.request_id)
+
+        raw = self.planner.plan_raw(payload, timeout=self.config.planner_timeout_s, sent=sent)
+        self.rep_pub.put(raw)
+        try:
+            return bus.decode(raw, PlanReply)
+        except (msgspec.DecodeError, msgspec.ValidationError) as exc:
+            raise PlannerError(f"undecodable reply: {exc}") from exc
+
     # -- life cycle ------------------------------------------------------------------------------
     def run(self) -> str:
         """Subscribe, load map and route, declare alive, answer frames until stopped; returns the stop reason."""
@@ -229,17 +250,13 @@ class Pipeline:
         if route.session not in ("", sid):
             log.warning("route names session %r, expected %r", route.session, sid)
         self.core = PipelineCore(self.road_map, route, cfg)
-        plan = (
-            baseline_plan
-            if cfg.agent == "baseline"
-            else (lambda request: self.planner.plan(request, timeout=cfg.planner_timeout_s))
-        )
+        baseline = cfg.agent == "baseline"
         self.agent = PipelineAgent(
             self.core,
-            plan,
+            baseline_plan if baseline else self._plan,
             fallback_decel=cfg.fallback_decel,
-            on_request=self.req_pub.put,
-            on_reply=self.rep_pub.put,
+            on_request=self.req_pub.put if baseline else None,  # the planner's are published by _plan
+            on_reply=self.rep_pub.put if baseline else None,
             predict=self._latest_predictions,
             hold_first=True,  # a held frame is answered at once, without waiting for the estimate or perception
         )
