@@ -689,14 +689,13 @@ class _Context:
         idx_T = np.clip(np.round(T / self.dt).astype(int), 0, self.K - 1)
         S = s[np.arange(s.shape[0]), idx_T] - st.s
         S_eff = np.maximum(S, 0.5)
-        # The coefficients in float64 (S^-5 terms), the (N, K) evaluation in float32 like every other hot array.
-        c = poly.quintic(st.d, d_s0, 0.0, cand_d, 0.0, 0.0, S_eff.astype(float)).astype(np.float32)
-        sigma = np.clip(s - np.float32(st.s), np.float32(0.0), None)
+        c = poly.quintic(st.d, d_s0, 0.0, cand_d, 0.0, 0.0, S_eff)
+        sigma = np.clip(s - st.s, 0.0, None)
         d, d1, d2, d3 = _eval_per_row(c, S_eff, sigma)
         dd = d1 * sd
         ddd = d2 * sd**2 + d1 * sdd
-        dddd = d3 * sd**3 + np.float32(3.0) * d2 * sd * sdd + d1 * sddd
-        J_d = np.sum(dddd[:, :-1].astype(float) ** 2, axis=1) * self.dt
+        dddd = d3 * sd**3 + 3.0 * d2 * sd * sdd + d1 * sddd
+        J_d = np.sum(dddd[:, :-1] ** 2, axis=1) * self.dt
         return d, dd, ddd, dddd, J_d
 
     def _fill_standstill_yaw(self, yaw, v):
@@ -867,12 +866,10 @@ def _eval_per_row(c: np.ndarray, S: np.ndarray, sigma: np.ndarray):
     past = sigma > S[:, None]
     c0, c1, c2, c3, c4, c5 = (c[:, k, None] for k in range(6))
     pos = c0 + u * (c1 + u * (c2 + u * (c3 + u * (c4 + u * c5))))
-    # derivative coefficients per row first: (N, 1) products, not (N, K) ones
-    d1 = c1 + u * (2 * c2 + u * (3 * c3 + u * (4 * c4 + u * (5 * c5))))
-    d2 = 2 * c2 + u * (6 * c3 + u * (12 * c4 + u * (20 * c5)))
-    d3 = 6 * c3 + u * (24 * c4 + u * (60 * c5))
-    zero = np.zeros((), dtype=pos.dtype)
-    return pos, np.where(past, zero, d1), np.where(past, zero, d2), np.where(past, zero, d3)
+    d1 = c1 + u * (2 * c2 + u * (3 * c3 + u * (4 * c4 + u * 5 * c5)))
+    d2 = 2 * c2 + u * (6 * c3 + u * (12 * c4 + u * 20 * c5))
+    d3 = 6 * c3 + u * (24 * c4 + u * 60 * c5)
+    return pos, np.where(past, 0.0, d1), np.where(past, 0.0, d2), np.where(past, 0.0, d3)
 
 
 def _braking_rollout(c: CartesianState, t: np.ndarray, decel: float, jerk: float):
