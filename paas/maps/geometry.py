@@ -39,6 +39,8 @@ class RefSamples(NamedTuple):
 
 def wrap_angle(angle: np.ndarray | float) -> np.ndarray | float:
     """Wrap angles to (-pi, pi]."""
+    if isinstance(angle, float | int):  # one number: Python's float % is numpy's mod (the same bits), ~20x faster
+        return math.pi - (math.pi - float(angle)) % (2.0 * math.pi)
     wrapped = np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2.0 * np.pi)
     return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
 

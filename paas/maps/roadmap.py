@@ -15,6 +15,7 @@ import networkx as nx
 import numpy as np
 from scipy.spatial import cKDTree
 
+from paas.maps.geometry import wrap_angle
 from paas.maps.graph import build_lane_graph
 from paas.maps.lanes import MapLane, sample_road
 from paas.maps.model import DRIVABLE_LANE_TYPES, Header, LaneKey, OpenDrive, Road
@@ -78,11 +79,6 @@ class _LaneIndex:
         return sorted(matches, key=lambda m: m.offset)
 
 
-def _wrap(angle: float) -> float:
-    """`wrap_angle` of one float, without numpy (Python's float % is numpy's mod: the same bits)."""
-    return math.pi - (math.pi - angle) % (2.0 * math.pi)
-
-
 def _project(lane: MapLane, i: int, x: float, y: float) -> LaneMatch:
     ax, ay = lane.x[i], lane.y[i]
     dx, dy = lane.x[i + 1] - ax, lane.y[i + 1] - ay
@@ -90,7 +86,7 @@ def _project(lane: MapLane, i: int, x: float, y: float) -> LaneMatch:
     f = 0.0 if seg2 <= 0 else min(1.0, max(0.0, ((x - ax) * dx + (y - ay) * dy) / seg2))
     px, py = ax + f * dx, ay + f * dy
     h0, h1 = float(lane.heading[i]), float(lane.heading[i + 1])
-    heading = _wrap(h0 + f * _wrap(h1 - h0))
+    heading = wrap_angle(h0 + f * wrap_angle(h1 - h0))
     lateral = -math.sin(heading) * (x - px) + math.cos(heading) * (y - py)
     return LaneMatch(
         key=lane.key,
@@ -195,7 +191,7 @@ class RoadMap:
         while True:
             matches = index.candidates(x, y, k)
             if yaw is not None:
-                matches = [replace(m, heading_error=abs(_wrap(float(yaw) - m.heading))) for m in matches]
+                matches = [replace(m, heading_error=abs(wrap_angle(float(yaw) - m.heading))) for m in matches]
                 matches = [m for m in matches if m.heading_error <= max_heading_error]
             if matches or k >= index.tree.n:
                 return matches

@@ -178,13 +178,10 @@ class MapView:
 
     def stop_lines(self, light: TrafficLight) -> tuple[StopLine, ...]:
         """Stop-line segments of a light (cached per light id, stop points and lanes)."""
-        return self._stop_area(light)[0]
+        return self.stop_area(light)[0]
 
-    def stop_lines_centre(self, light: TrafficLight) -> tuple[float, float] | None:
-        """The mean of the midpoints of a light's stop lines (None without lines; cached like `stop_lines`)."""
-        return self._stop_area(light)[1]
-
-    def _stop_area(self, light: TrafficLight) -> tuple[tuple[StopLine, ...], tuple[float, float] | None]:
+    def stop_area(self, light: TrafficLight) -> tuple[tuple[StopLine, ...], tuple[float, float] | None]:
+        """The stop lines of a light and the mean of their midpoints (None without lines), cached together."""
         cache_key = (light.id, tuple(light.stop_x), tuple(light.stop_y), tuple(light.lanes))
         area = self._stop_lines.get(cache_key)
         if area is None:

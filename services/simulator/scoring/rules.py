@@ -372,12 +372,11 @@ class RedLightRule:
         for light in f.lights:
             if self.last_red_light_id is not None and light.id == self.last_red_light_id:
                 continue
-            centre = self.view.stop_lines_centre(light)
+            lines, centre = self.view.stop_area(light)
             if centre is None:
                 continue
             if math.hypot(centre[0] - ego.x, centre[1] - ego.y) > DISTANCE_LIGHT or light.state != "red":
                 continue
-            lines = self.view.stop_lines(light)
             tail_wp = tail_wp or self.view.waypoint(*tail_far)
             if tail_wp is None:
                 continue

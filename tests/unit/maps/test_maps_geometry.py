@@ -128,3 +128,13 @@ def test_reference_line_is_vectorised_and_continuous():
 
 def test_wrap_angle():
     np.testing.assert_allclose(wrap_angle(np.array([0.0, 3 * math.pi, -3 * math.pi / 2])), [0, math.pi, math.pi / 2])
+
+
+def test_wrap_angle_of_one_number_is_the_array_result_bit_for_bit():
+    rng = np.random.default_rng(7)
+    values = np.concatenate([rng.uniform(-50.0, 50.0, 2000), [0.0, np.pi, -np.pi, 3 * np.pi, -3 * np.pi, 1e-300]])
+    arrays = wrap_angle(values)
+    singles = np.array([wrap_angle(float(v)) for v in values])
+    assert np.array_equal(arrays, singles)
+    assert all(isinstance(wrap_angle(float(v)), float) for v in values[:5])
+    assert wrap_angle(np.pi) == np.pi and wrap_angle(-np.pi) == np.pi  # (-pi, pi]
