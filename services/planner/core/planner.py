@@ -585,7 +585,9 @@ class _Context:
         out = {}
         if lat is None:
             s, sd, sdd, sddd = (q[cand_lon] for q in (s_l, sd_l, sdd_l, sddd_l))
-            d_q, dd_q, ddd_q, dddd_q, out["J_d"] = self._lateral_low_speed(cand_d, s, sd, sdd, sddd, T)
+            # s'^3 once per profile: float32 pow takes its slow path on a standing profile's ~1e-19 m/s
+            sd3 = (sd_l**3)[cand_lon]
+            d_q, dd_q, ddd_q, dddd_q, out["J_d"] = self._lateral_low_speed(cand_d, s, sd, sdd, sddd, sd3, T)
             cand_lat = np.arange(cand_lon.size)
         else:
             pd, pv_, pa, pj, cand_lat = lat
@@ -679,8 +681,9 @@ class _Context:
                 found[str(tracks.ids[int(o)])] = found.get(str(tracks.ids[int(o)]), 0) + int(k)
         return hits
 
-    def _lateral_low_speed(self, cand_d, s, sd, sdd, sddd, T):
-        """Low-speed lateral motion d(s) (Werling): quintic in arc length over the distance travelled."""
+    def _lateral_low_speed(self, cand_d, s, sd, sdd, sddd, sd3, T):
+        """Low-speed lateral motion d(s) (Werling): quintic in arc length over the distance travelled
+        (`sd3` = sd**3, the same numbers computed once per longitudinal profile)."""
         st = self.st
         one_kd = 1.0 - float(self.ref.sample(st.s)[3]) * st.d
         dtheta = float(self.start_cart.yaw) - float(self.ref.sample(st.s)[2])
@@ -694,7 +697,7 @@ class _Context:
         d, d1, d2, d3 = _eval_per_row(c, S_eff, sigma)
         dd = d1 * sd
         ddd = d2 * sd**2 + d1 * sdd
-        dddd = d3 * sd**3 + 3.0 * d2 * sd * sdd + d1 * sddd
+        dddd = d3 * sd3 + 3.0 * d2 * sd * sdd + d1 * sddd
         J_d = np.sum(dddd[:, :-1] ** 2, axis=1) * self.dt
         return d, dd, ddd, dddd, J_d
 
@@ -865,11 +868,27 @@ def _eval_per_row(c: np.ndarray, S: np.ndarray, sigma: np.ndarray):
     u = np.minimum(sigma, S[:, None])
     past = sigma > S[:, None]
     c0, c1, c2, c3, c4, c5 = (c[:, k, None] for k in range(6))
-    pos = c0 + u * (c1 + u * (c2 + u * (c3 + u * (c4 + u * c5))))
-    d1 = c1 + u * (2 * c2 + u * (3 * c3 + u * (4 * c4 + u * 5 * c5)))
-    d2 = 2 * c2 + u * (6 * c3 + u * (12 * c4 + u * 20 * c5))
-    d3 = 6 * c3 + u * (24 * c4 + u * 60 * c5)
-    return pos, np.where(past, 0.0, d1), np.where(past, 0.0, d2), np.where(past, 0.0, d3)
+    # Horner in place, each step the same operation as written out (a + u b = u b + a, exactly):
+    #   pos = c0 + u (c1 + u (c2 + u (c3 + u (c4 + u c5))))
+    #   d1 = c1 + u (2 c2 + u (3 c3 + u (4 c4 + (5 u) c5))),  d2 = 2 c2 + u (6 c3 + u (12 c4 + (20 u) c5)),
+    #   d3 = 6 c3 + u (24 c4 + (60 u) c5)
+    pos = _horner(u, u * c5, (c4, c3, c2, c1, c0))
+    d1 = _horner(u, np.multiply(u, 5, dtype=u.dtype) * c5, (4 * c4, 3 * c3, 2 * c2, c1))
+    d2 = _horner(u, np.multiply(u, 20, dtype=u.dtype) * c5, (12 * c4, 6 * c3, 2 * c2))
+    d3 = _horner(u, np.multiply(u, 60, dtype=u.dtype) * c5, (24 * c4, 6 * c3))
+    for q in (d1, d2, d3):
+        np.copyto(q, 0.0, where=past)
+    return pos, d1, d2, d3
+
+
+def _horner(u: np.ndarray, acc: np.ndarray, coefficients) -> np.ndarray:
+    """acc -> k0 + u (k1 + u (... + acc)) for coefficients (k_{n-1}, ..., k0), in place on `acc`."""
+    *inner, last = coefficients
+    for k in inner:
+        acc += k
+        acc *= u
+    acc += last
+    return acc
 
 
 def _braking_rollout(c: CartesianState, t: np.ndarray, decel: float, jerk: float):

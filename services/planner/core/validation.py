@@ -85,6 +85,8 @@ def decode_request(payload: bytes) -> PlanRequest:
 
 
 def _finite(name: str, value) -> None:
+    if type(value) in (float, int) and math.isfinite(value):  # the common scalar: no array round trip
+        return
     arr = np.asarray(value, dtype=float)
     if not np.all(np.isfinite(arr)):
         bad = int(np.flatnonzero(~np.isfinite(np.atleast_1d(arr)))[0])
