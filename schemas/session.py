@@ -143,6 +143,14 @@ class AgentCommand(Struct, kw_only=True):
     mode: Mode | None = None
     source: Annotated[str, M(description="who planned it: 'planner', 'baseline', ...")] = "planner"
     note: str = ""
+    hold_ticks: Annotated[
+        int,
+        M(
+            ge=0,
+            description="this command also answers the next hold_ticks ticks (the agent holds its plan until "
+            "its next replan and sends nothing for them): a lockstep simulator steps them without waiting",
+        ),
+    ] = 0
 
 
 class Infraction(Struct, kw_only=True):

@@ -28,6 +28,9 @@ class RecordingSummary:
     commands: dict[tuple[str, str, str], int]
     command_log_times: list[tuple[int, str, str, str]]  # (log time ns, status, source, note) per agent command
     request_log_times: list[tuple[int, bool]] = dataclasses.field(default_factory=list)  # (ns, has predictions)
+    frames: int = 0  # ground-truth frames of the session
+    answered: int = 0  # of them answered by a command: its own, or one that announced it holds for it
+    announced: int = 0  # of them answered by an announced hold (AgentCommand.hold_ticks) alone
 
     @property
     def planned(self) -> int:
@@ -54,6 +57,9 @@ def read_recording(path: str | Path, session: str | None = None) -> RecordingSum
     channels: collections.Counter[str] = collections.Counter()
     commands: collections.Counter[tuple[str, str, str]] = collections.Counter()
     times, requests = [], []
+    frame_ticks: set[int] = set()
+    own_ticks: set[int] = set()
+    held_ticks: set[int] = set()
     for _schema, channel, message in read_messages(path):
         topic = channel.topic
         if prefix is not None and not topic.startswith(prefix + "/"):
@@ -67,11 +73,32 @@ def read_recording(path: str | Path, session: str | None = None) -> RecordingSum
             source = str(cmd.get("source", ""))
             commands[(status, source, reason)] += 1
             times.append((message.log_time, status, source, note))
+            tick = int(cmd.get("tick", -1))
+            own_ticks.add(tick)
+            held_ticks.update(range(tick + 1, tick + 1 + int(cmd.get("hold_ticks") or 0)))
+        elif session and topic == keys.session_ground_truth(session):
+            frame_ticks.add(_tick_decoder.decode(message.data).tick)
         elif session and topic == keys.session_planner_request(session):
             req = msgspec.msgpack.decode(message.data)
             predicted = any(o.get("predictions") for o in req.get("obstacles") or [])
             requests.append((message.log_time, predicted))
-    return RecordingSummary(Path(path), dict(channels), dict(commands), times, requests)
+    return RecordingSummary(
+        Path(path),
+        dict(channels),
+        dict(commands),
+        times,
+        requests,
+        frames=len(frame_ticks),
+        answered=len(frame_ticks & (own_ticks | held_ticks)),
+        announced=len((frame_ticks & held_ticks) - own_ticks),
+    )
+
+
+class _TickOnly(msgspec.Struct):
+    tick: int = -1
+
+
+_tick_decoder = msgspec.msgpack.Decoder(_TickOnly)
 
 
 def format_recording(rec: RecordingSummary) -> str:
@@ -84,6 +111,10 @@ def format_recording(rec: RecordingSummary) -> str:
             f"  agent commands: {total}: {rec.planned} from the planner ({own} of them its own fallback),"
             f" {rec.safe_stops} braking safe stops by the pipeline"
         )
+        if rec.frames:
+            lines.append(
+                f"  frames answered: {rec.answered} of {rec.frames} ({rec.announced} by the hold a plan announced)"
+            )
         for (status, source, reason), n in sorted(rec.commands.items(), key=lambda kv: -kv[1]):
             if source != "planner" and status != "ok":
                 lines.append(f"    {n:5d} x {reason or status}")

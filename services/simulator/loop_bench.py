@@ -8,7 +8,8 @@ processes; true objects and lights, estimated ego) with a recorder, then reads t
 tick, the receipt time of its ground truth is the origin, and the first localization estimate, prediction
 set, plan request, plan reply and agent command after it, and the next tick's ground truth, are timed from
 there (ms, the recorder's receive clock). Planned ticks (a plan request was sent) and held ticks (the
-pipeline re-sent the last plan) are reported apart, with the planner's own `compute_ms` and the request
+pipeline holds the last plan: in lockstep the plan's command announced it, `hold_ticks`, and none is sent
+for them, so their command column counts only the exceptions) are reported apart, with the planner's own `compute_ms` and the request
 size. The recorder is one more subscriber on two cores: it slows the loop a little (the RTF printed is
 that of the recorded run; `paas eval` gives the one without it).
 """

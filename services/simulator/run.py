@@ -40,7 +40,7 @@ class SimRun:
         )
         self._gt = self.world.ground_truth(session)
         self.keeper.update(self._gt)
-        self._unscored = False
+        self._unscored: list[GroundTruth] = []  # frames advanced to with defer_score, oldest first
         nav = dataclasses.replace(scenario.navigation, rear_to_centre=self.world.vehicle_params.rear_to_centre)
         self.sensors = NavigationSensors(
             nav, GeoReference.of(self.world.roadmap), seed=self.seed, session=session, dt=DT
@@ -87,15 +87,18 @@ class SimRun:
         """Simulate one tick following `command` (None: keep the last one); score the new frame.
 
         `defer_score=True` leaves the scoring of the new frame to `score_pending()`, so a lockstep loop
-        can publish the frame first and score it while the agent works on it (the same scores: the
-        keeper sees the same frames in the same order; `finished` and `metrics()` lag until then)."""
+        can publish the frame first and score it while the agent works on it, or later still (the same
+        scores: the keeper sees the same frames in the same order, however many wait; `finished` and
+        `metrics()` lag until then)."""
         if late:
             self.keeper.record_late_tick()
         self.world.step(DT, command)
         self._gt = self.world.ground_truth(self.session)
         self._nav = self._sample_navigation()
-        self._unscored = defer_score
-        if not defer_score:
+        if defer_score:
+            self._unscored.append(self._gt)
+        else:
+            self.score_pending()
             self.keeper.update(self._gt)
         return self._gt
 
@@ -106,10 +109,10 @@ class SimRun:
         self.world.prestep(DT)
 
     def score_pending(self) -> None:
-        """Score the current frame if `advance(defer_score=True)` left it unscored (else nothing)."""
-        if self._unscored:
-            self._unscored = False
-            self.keeper.update(self._gt)
+        """Score, in order, the frames `advance(defer_score=True)` left unscored (else nothing)."""
+        pending, self._unscored = self._unscored, []
+        for gt in pending:
+            self.keeper.update(gt)
 
     def metrics(self) -> Metrics:
         """Running (or, once finished, final) scores (of every frame so far: a deferred one is scored first)."""

@@ -8,10 +8,12 @@ Per session `sid` (keys from schemas.keys):
               (schemas/navigation.py; the IMU last in a tick), `session_metrics(sid)` (Metrics,
               every `metrics_period_s` and the final one), all with CongestionControl.BLOCK;
   in          `session_agent_trajectory(sid)` (AgentCommand).
-Lockstep (default): tick k+1 is simulated only once the agent's command for tick k arrived or
+Lockstep (default): tick k+1 is simulated only once the agent's command for tick k arrived (or an earlier
+command announced it holds for tick k: `AgentCommand.hold_ticks`) or
 `agent_deadline_s` of wall time passed (then the tick counts late and the ego keeps following its last
 trajectory); 0 waits forever, for bit-exact runs. In lockstep a frame is scored after it is
-published, while the agent works on it, and when its answer takes longer than `prestep_after_s` the NPCs and
+published, while the agent works on it (a frame the pipeline holds, answered in ~1 ms, during the next
+frame's wait: `HeldFrames`), and when its answer takes longer than `prestep_after_s` the NPCs and
 pedestrians take their next step while it waits (they react to the ego's state, not to its command:
 `World.prestep`), so the answer only has the ego left to move (same states and scores, shorter critical path). Real-time mode paces
 ticks on the wall clock and never waits. The run starts when the agent's liveliness token appears
@@ -56,9 +58,12 @@ class CommandBox:
             self._cond.notify_all()
 
     def wait_for(self, tick: int, timeout: float | None) -> AgentCommand | None:
-        """The command answering `tick` (or a later one); None when `timeout` passed first."""
+        """The command answering `tick` (or a later one, or an earlier one whose `hold_ticks` cover it: the
+        agent announced it holds that plan); None when `timeout` passed first."""
         with self._cond:
-            ok = self._cond.wait_for(lambda: self._latest is not None and self._latest.tick >= tick, timeout)
+            ok = self._cond.wait_for(
+                lambda: self._latest is not None and self._latest.tick + self._latest.hold_ticks >= tick, timeout
+            )
             return self._latest if ok else None
 
     def latest(self) -> AgentCommand | None:
@@ -160,13 +165,16 @@ def run_session(run: SimRun, rt: bus.ServiceRuntime, config: SimulatorConfig) ->
                 publish()
         if config.lockstep:
             # Score frame k while the agent works on it (off the critical path); the frame that ends the
-            # route is thus published once as 'running' before the final 'finished' tick. A frame the
-            # pipeline holds is answered in ~1 ms: step the NPCs first, so that its answer finds them done.
+            # route is thus published as 'running' before the final 'finished' tick. A frame the pipeline
+            # holds is answered in ~1 ms: step the NPCs first, so that its answer finds them done, and
+            # leave its scoring to the next frame's wait (a plan's, ~10 ms): the frame after the one that
+            # ends the route may then be published too (never scored: the keeper stops at the end).
             if held.held(run.ground_truth()):
                 run.prestep()
-            run.score_pending()
-            if run.finished:
-                break
+            else:
+                run.score_pending()
+                if run.finished:
+                    break
             if k > 0 and k % every == 0:
                 metrics_pub.put(run.metrics())
             command = _wait_and_prestep(box, k, deadline, config.prestep_after_s, run)

@@ -332,8 +332,11 @@ def check(out: Path, run: dict) -> list[str]:
     if missing:
         problems.append(f"recording lacks channels {sorted(missing)}")
     frames, commands = rec.channels.get("ground_truth", 0), rec.channels.get("agent/trajectory", 0)
-    if frames == 0 or commands != frames:
-        problems.append(f"{commands} agent commands for {frames} ground-truth frames")
+    if frames == 0 or rec.frames != frames or rec.answered != frames or commands + rec.announced != frames:
+        problems.append(
+            f"{rec.answered} of {frames} ground-truth frames answered ({commands} agent commands, "
+            f"{rec.announced} frames held as a plan announced)"
+        )
     requests, replies = rec.channels.get("planner/request", 0), rec.channels.get("planner/reply", 0)
     if requests == 0 or replies != requests:
         problems.append(f"the planner answered {replies} of {requests} plan requests")

@@ -68,7 +68,10 @@ def test_demo_runs_the_compose_services_and_a_recorded_scenario(tmp_path: Path):
     assert topics.get("sensors/lidar", 0) > 50 and topics.get("sensors/camera", 0) > 50, topics
     assert topics.get("perception/tracks", 0) > 50 and topics.get("perception/lights", 0) > 50, topics
     cmds = re.search(r"agent commands: (\d+): (\d+) from the planner", text)
-    assert cmds and int(cmds[1]) == topics["ground_truth"], "one agent command per frame"
+    frames = re.search(r"frames answered: (\d+) of (\d+) \((\d+) by the hold a plan announced\)", text)
+    assert cmds and frames, text
+    assert int(frames[1]) == int(frames[2]) == topics["ground_truth"], "every frame answered"
+    assert int(cmds[1]) + int(frames[3]) == topics["ground_truth"], "one command per frame not held as announced"
     # safe stops while localization converges at the start are by design; for want of a plan they are not
     no_plan = sum(int(n) for n in re.findall(r"^\s+(\d+) x planner", text, re.M))
     assert no_plan <= 0.02 * int(cmds[1]), f"the planner answered (nearly) every tick: {no_plan} safe stops"

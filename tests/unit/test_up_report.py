@@ -16,10 +16,17 @@ from services.planner.scenarios import straight_request
 from services.recorder.core import McapRecorder
 
 
-def _command(tick: int, *, status="ok", source="planner", note="") -> AgentCommand:
+def _command(tick: int, *, status="ok", source="planner", note="", hold_ticks=0) -> AgentCommand:
     t = Trajectory(t=[0.0], x=[0.0], y=[0.0], yaw=[0.0], v=[0.0], a=[0.0], kappa=[0.0])
     return AgentCommand(
-        session="s1", tick=tick, stamp=tick * 0.05, trajectory=t, status=status, source=source, note=note
+        session="s1",
+        tick=tick,
+        stamp=tick * 0.05,
+        trajectory=t,
+        status=status,
+        source=source,
+        note=note,
+        hold_ticks=hold_ticks,
     )
 
 
@@ -66,3 +73,21 @@ def test_restarts_table():
     text = report.format_restarts([Restart("planner-2", -9, 3.0, 3.2, 5.5), Restart("router", 1, 9.0, 9.1)])
     assert "planner-2" in text and "2.50s" in text
     assert "never" in text, "a service not healthy again says so"
+
+
+def test_frames_held_as_a_plan_announced_count_as_answered(tmp_path: Path):
+    """In lockstep a plan's command announces the frames it is held for (hold_ticks) and the pipeline sends
+    nothing for them: the summary counts a frame answered when it had a command or an announced hold."""
+    from schemas.session import EgoTruth, GroundTruth
+
+    path, sid = tmp_path / "rec.mcap", "s1"
+    with McapRecorder(path) as rec:
+        for k in range(7):
+            gt = GroundTruth(session=sid, tick=k, stamp=0.05 * k, ego=EgoTruth(x=0.0, y=0.0, yaw=0.0, v=0.0))
+            rec.write(keys.session_ground_truth(sid), bus.encode(gt), 1_000 + 10 * k)
+        for k in (0, 2, 4):  # plans announcing one held frame each: frames 1, 3, 5
+            rec.write(keys.session_agent_trajectory(sid), bus.encode(_command(k, hold_ticks=1)), 1_005 + 10 * k)
+        # frame 6 unanswered
+    s = report.read_recording(path, sid)
+    assert (s.frames, s.answered, s.announced) == (7, 6, 3)
+    assert "frames answered: 6 of 7 (3 by the hold a plan announced)" in report.format_recording(s)

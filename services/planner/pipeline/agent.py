@@ -21,6 +21,10 @@ happens before `localize` and `perceive` are asked: there they only wait for and
 held answer does not use, so the frame is answered without waiting for them. In process they feed the filters
 and sensors of every frame, so they run first (the default).
 
+With `announce_holds(dt)` (the bus adapter, in lockstep) a freshly planned command says how many of the next
+frames (ticks of `dt` seconds) `_hold` will answer with it (`AgentCommand.hold_ticks`), so the simulator steps
+them without waiting for answers it already has; their held answers are still made and counted here.
+
 Requests ask for the planner's lazy collision check by default (`collision_check`; the same trajectory as the
 full check, fewer candidates checked: planner.py `_collide_lazy`).
 """
@@ -28,6 +32,7 @@ full check, fewer candidates checked: planner.py `_collide_lazy`).
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable, Mapping, Sequence
 
 import msgspec
@@ -89,6 +94,7 @@ class PipelineAgent:
         self.counts["perception_stale"] = 0
         self._last: AgentCommand | None = None
         self._estimate: EgoEstimate | None = None
+        self._hold_ticks = 0  # announced on fresh plans (announce_holds)
 
     def __call__(self, gt: GroundTruth, now: float | None = None) -> AgentCommand:
         """The command answering frame `gt` (`now`: the sim clock, for freshness)."""
@@ -129,6 +135,17 @@ class PipelineAgent:
         self._last = command if command.status == "ok" else None
         return command
 
+    def announce_holds(self, dt: float | None) -> int:
+        """From now on, a fresh plan's command announces the frames `_hold` will answer with it, for frames
+        `dt` seconds apart (None: announce nothing); returns that count. Only for a caller whose frames come
+        in order and fresh (lockstep): `_hold` refuses stale ones, and an announced hold cannot be taken back."""
+        period = self.core.config.replan_period_s
+        if dt is None or dt <= 0.0 or period <= 0.0:
+            self._hold_ticks = 0
+        else:  # frames j = 1, 2, ... after the plan with j dt < period - 1e-6 (the window of `_hold`)
+            self._hold_ticks = max(0, math.ceil((period - 1e-6) / dt) - 1)
+        return self._hold_ticks
+
     def _localized(self, gt: GroundTruth) -> tuple[GroundTruth, str]:
         """`gt` with the ego from the newest estimate, and '' ; or (gt, why the ego must wait)."""
         est = self.localize(gt)
@@ -168,7 +185,7 @@ class PipelineAgent:
         if now is not None and now - gt.stamp > cfg.max_input_age_s:
             return None
         self.counts["held"] += 1
-        return msgspec.structs.replace(last, tick=gt.tick, note="held until the next replan")
+        return msgspec.structs.replace(last, tick=gt.tick, note="held until the next replan", hold_ticks=0)
 
     def _plan(self, gt: GroundTruth, now: float | None) -> AgentCommand:
         core = self.core
@@ -223,6 +240,7 @@ class PipelineAgent:
             mode=reply.mode,
             source="planner",
             note="" if reply.status == "ok" else "planner fallback",
+            hold_ticks=self._hold_ticks if reply.status == "ok" else 0,
         )
 
     def _brake(self, gt: GroundTruth, note: str) -> AgentCommand:

@@ -3,8 +3,10 @@
 The pipeline replans every 0.1 s, two 0.05 s ticks: the frame after a freshly planned command (status ok,
 no note) is answered at once with the held plan, reading no predictions and asking no planner. Services
 that see the commands use this to save work or reorder it: the prediction service skips those frames, the
-simulator steps the world while the quick answer is on its way. Should the pipeline plan two frames in a
-row (a replan period of one tick), no frame is taken as held any more for the session.
+simulator steps the NPCs first and scores such a frame later. In lockstep the plan's command says so itself
+(`hold_ticks`: the frames it covers, for any replan period) and the pipeline sends nothing for them. Should
+the pipeline plan two frames in a row (a replan period of one tick), no frame is taken as held any more for
+the session.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ class HeldFrames:
     def __init__(self, enabled: bool = True) -> None:
         self.enabled = enabled
         self._fresh: dict[int, bool] = {}  # tick -> its command was a fresh plan
+        self._covered_until = -1  # the last tick a fresh plan announced it holds for
         self.skipped = 0  # frames answered True by `held`
 
     def on_command(self, cmd: AgentCommand) -> bool:
@@ -28,13 +31,21 @@ class HeldFrames:
             turned_off = self.enabled
             self.enabled = False
         self._fresh[cmd.tick] = fresh
+        if fresh and cmd.hold_ticks > 0:
+            self._covered_until = max(self._covered_until, cmd.tick + cmd.hold_ticks)
         for old in [t for t in self._fresh if t < cmd.tick - 4]:
             del self._fresh[old]
         return turned_off
 
     def will_hold(self, tick: int) -> bool:
-        """True when frame `tick` follows a fresh plan, so the pipeline holds it."""
-        return self.enabled and self._fresh.get(tick - 1, False)
+        """True when frame `tick` follows a fresh plan, or a fresh plan announced it holds `tick`
+        (`AgentCommand.hold_ticks`), so the pipeline holds it."""
+        if not self.enabled:
+            return False
+        if self._fresh.get(tick - 1, False):
+            return True
+        last = max(self._fresh, default=None)
+        return last is not None and last < tick <= self._covered_until
 
     def held(self, gt: GroundTruth) -> bool:
         """`will_hold(gt.tick)`, counted in `skipped`."""

@@ -17,7 +17,9 @@ Per session `sid` (keys from schemas.keys):
   out  `session_planner_request(sid)` / `session_planner_reply(sid)` (every request and reply, for replays),
        `session_agent_trajectory(sid)` (AgentCommand, CongestionControl.BLOCK: one per frame, never silence:
        a braking fallback with status 'fallback' when the inputs are stale, the ego is off the route, or
-       the planner errs or does not answer within `planner_timeout_s`).
+       the planner errs or does not answer within `planner_timeout_s`; in lockstep a fresh plan's command
+       announces the frames it will be held for (`hold_ticks`, PipelineAgent.announce_holds), and those
+       frames' held answers, already known to the simulator, are not sent again).
 Liveliness token `keys.alive("pipeline", instance)` once the map and route are loaded.
 """
 
@@ -99,11 +101,14 @@ class Pipeline:
         self.feed = PerceptionFeed(max_age_s=config.perception_max_age_s, lights=config.perception_lights)
         self.use_perception = config.objects_source == "perception"
         self.lockstep = True
+        self.tick_dt: float | None = None  # the session's tick length (Tick.dt), s
+        self._covering: AgentCommand | None = None  # the last command sent that announced held frames
 
     # -- callbacks (Zenoh threads: never block) --------------------------------------------
     def _on_tick(self, tick: Tick) -> None:
         self.clock = tick.stamp if self.clock is None else max(self.clock, tick.stamp)
         self.lockstep = tick.lockstep
+        self.tick_dt = tick.dt
         if tick.state == "finished" and self.config.exit_when_finished:
             self.rt.request_stop("session finished")
 
@@ -197,8 +202,15 @@ class Pipeline:
                 self.agent.core = self.core
         self.agent.localize = self._localize if self.use_estimate else None
         self.agent.perceive = self._perceive if self.use_perception else None
+        self.agent.announce_holds(self.tick_dt if self.lockstep else None)
         command = self.agent(gt, now=self.clock)
+        cover = self._covering
+        if cover is not None and cover.tick < command.tick <= cover.tick + cover.hold_ticks:
+            if command.trajectory is cover.trajectory:  # the held plan: the simulator has it already
+                return command
+            log.warning("tick %d: answered otherwise than the hold announced at tick %d", command.tick, cover.tick)
         self.cmd_pub.put(command)
+        self._covering = command if command.hold_ticks else None
         return command
 
     @property

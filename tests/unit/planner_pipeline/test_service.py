@@ -124,12 +124,21 @@ def test_pipeline_answers_every_frame_with_a_plan_or_a_braking_fallback(bench):
         assert cmd.trajectory.x == rep.trajectory.x
         assert req.desired_speed == pytest.approx(30 / 3.6)
 
+        # In lockstep the plan announced it is held for the next frame (replan period 0.1 s, ticks of
+        # 0.05 s): that frame is answered by the plan's own command, nothing more is sent for it.
+        assert cmd.hold_ticks == 1
+        bus.publish(sim, clock, Tick(session=SID, tick=2, stamp=0.10))
+        bus.publish(sim, truth, _frame(2, 0.10))
+        with pytest.raises(queue.Empty):
+            got["cmd"].get(timeout=0.5)
+        assert got["req"].empty()
+
         # Stale ground truth against the clock: a braking fallback, no request.
         bus.publish(sim, clock, Tick(session=SID, tick=40, stamp=2.0))
         time.sleep(0.3)  # the clock and the frame travel on different keys: let the clock arrive first
-        bus.publish(sim, truth, _frame(2, 0.10))
+        bus.publish(sim, truth, _frame(3, 0.15))
         cmd = got["cmd"].get(timeout=10.0)
-        assert (cmd.tick, cmd.status, cmd.mode) == (2, "fallback", "emergency_stop")
+        assert (cmd.tick, cmd.status, cmd.mode) == (3, "fallback", "emergency_stop")
         assert "stale" in cmd.note and cmd.trajectory.v[-1] == 0.0
         assert got["req"].empty()
 

@@ -45,3 +45,16 @@ def test_disabled():
     held = HeldFrames(enabled=False)
     held.on_command(_command(0))
     assert not held.held(_frame(1))
+
+
+def test_a_plan_announcing_its_holds_covers_those_frames():
+    """AgentCommand.hold_ticks: the frames a fresh plan says it is held for (any replan period); the pipeline
+    sends nothing for them, so they are known held without their own commands."""
+    held = HeldFrames()
+    plan = _command(10)
+    plan.hold_ticks = 2
+    held.on_command(plan)
+    assert held.will_hold(11) and held.will_hold(12)
+    assert not held.will_hold(13)  # planned again
+    held.on_command(_command(13, status="fallback", note="planner fallback"))
+    assert not held.will_hold(14)

@@ -89,3 +89,34 @@ def test_stepping_the_npcs_before_scoring_changes_no_score(name):
         early.advance(cmd, defer_score=True)
         assert msgspec.msgpack.encode(early.ground_truth()) == msgspec.msgpack.encode(plain.ground_truth())
     assert plain.keeper.metrics().sim_time > 5.0, "long enough to mean something"
+
+
+@pytest.mark.timeout(180)
+def test_a_held_frame_scored_at_the_next_frames_wait_changes_no_score():
+    """The service leaves a held frame unscored until the next frame's wait (two frames scored then):
+    every score, and where the route ends, stay those of scoring each frame as it comes."""
+    scenario = load_scenario(f"{SCENARIO_DIR}/red_light_runner.yaml")
+    each, paired = SimRun(scenario, 1), SimRun(scenario, 1)
+    agent_each, agent_paired = _agent(each), _agent(paired)
+    limit = int(scenario.timeout / 0.05) + 1
+    ended_at = None
+    for k in range(limit):
+        held = k % 2 == 1
+        if held:
+            paired.prestep()
+        else:
+            paired.score_pending()
+            assert _strip(paired.keeper.metrics()) == _strip(each.keeper.metrics())
+            if paired.finished:
+                break
+        if each.finished and ended_at is None:
+            ended_at = k
+        cmd = agent_each(each.ground_truth())
+        assert msgspec.to_builtins(agent_paired(paired.ground_truth())) == msgspec.to_builtins(cmd)
+        each.advance(cmd)
+        paired.advance(cmd, defer_score=True)
+    assert paired.finished, "the route must end for the comparison to cover its end"
+    assert ended_at is None or k - ended_at <= 1  # the end is seen at most one frame late
+    final_each, final_paired = _strip(each.metrics()), _strip(paired.metrics())
+    assert final_paired == final_each
+    assert final_each["route_completion"] > 50.0
