@@ -5,7 +5,8 @@ moving along the lanes, one oncoming; 7 lateral offsets x 6 horizons x 9 speeds 
 keeping plus the other active modes; 50 steps of 0.1 s; every candidate fully checked against every
 obstacle at every step) with 0, 10 and 50 obstacles, and a dense grid of about 1,500 candidates;
 the 10-obstacle scene also cold (the reference line built every cycle, as for a client whose path
-changes every cycle; the other rows reuse the cached line of their repeated request). Then the round trip of real
+changes every cycle; the other rows reuse the cached line of their repeated request) and idle (12 ms of
+sleep before each cycle, as in a closed loop). Then the round trip of real
 queries through a Python router to a planner process, minus the planner's own compute time (`--round-trip-only`:
 just that part; see docs/planner-performance.md).
 """
@@ -26,16 +27,22 @@ from services.planner.core.planner import Planner
 from services.planner.memory import tune_allocator
 from services.planner.scenarios import standard_request
 
+IDLE_S = 0.012  # the idle row's pause before each cycle: a closed loop's planner waits ~12 ms between plans
+
 ROWS = (
-    ("standard, 0 obstacles", dict(n_obstacles=0), True),
-    ("standard, 10 obstacles", dict(n_obstacles=10), True),
-    ("standard, 10 obstacles, cold", dict(n_obstacles=10), False),
-    ("standard, 50 obstacles", dict(n_obstacles=50), True),
-    ("dense grid, 10 obstacles", dict(n_obstacles=10, lateral=11, horizons=10, speeds=13), True),
+    ("standard, 0 obstacles", dict(n_obstacles=0), True, 0.0),
+    ("standard, 10 obstacles", dict(n_obstacles=10), True, 0.0),
+    ("standard, 10 obstacles, cold", dict(n_obstacles=10), False, 0.0),
+    ("standard, 10 obstacles, idle", dict(n_obstacles=10), True, IDLE_S),
+    ("standard, 50 obstacles", dict(n_obstacles=50), True, 0.0),
+    ("dense grid, 10 obstacles", dict(n_obstacles=10, lateral=11, horizons=10, speeds=13), True, 0.0),
 )
-"""(scene, request builder arguments, warm). Warm rows repeat one request, so after the first cycle the
+"""(scene, request builder arguments, warm, idle s). Warm rows repeat one request, so after the first cycle the
 planner reuses the reference line it built (Planner's line cache: a client sending the same reference
-path every cycle); the cold row plans with the cache off, building the line every cycle."""
+path every cycle); the cold row plans with the cache off, building the line every cycle. The idle row
+sleeps `IDLE_S` before each (timed) cycle, as a planner in the closed loop idles between plans: on a
+virtual machine whose idle CPU is given away the same cycle then takes longer (caches and clocks start
+cold), which is what the loop's replies report as their compute time."""
 
 
 def cpu_model() -> str:
@@ -58,13 +65,15 @@ def bench_core(cycles: int, warmup: int = 5) -> list[dict]:
     """Time `Planner.plan` on each row's request; one dict per row (wall time, and the process CPU time)."""
     warm_planner, cold_planner = Planner(), Planner(line_cache=0)
     rows = []
-    for name, kw, warm in ROWS:
+    for name, kw, warm, idle in ROWS:
         planner = warm_planner if warm else cold_planner
         req = standard_request(**kw)
         for _ in range(warmup):
             planner.plan(req)
         times, cpu, reply = [], [], None
         for _ in range(cycles):
+            if idle:
+                time.sleep(idle)
             c0, t0 = time.process_time(), time.perf_counter()
             reply = planner.plan(req)
             times.append((time.perf_counter() - t0) * 1e3)
@@ -75,6 +84,7 @@ def bench_core(cycles: int, warmup: int = 5) -> list[dict]:
             {
                 "scene": name,
                 "reference_line": "cached" if warm else "built every cycle",
+                "idle_before_ms": round(idle * 1e3, 1),
                 "obstacles": len(req.obstacles),
                 "candidates": reply.stats.candidates,
                 "per_mode": reply.stats.per_mode,
@@ -260,6 +270,7 @@ def print_core(result: dict, out=sys.stdout) -> None:
     print(f"stage times of the standard scene (ms, last cycle): {std['stage_ms_last']}", file=out)
     print(
         "warm rows reuse the cached reference line of the repeated request; the cold row builds it every cycle;"
+        f" the idle row sleeps {IDLE_S * 1e3:.0f} ms before each cycle (as between a closed loop's plans);"
         " cpu ms = median process CPU time per cycle",
         file=out,
     )
