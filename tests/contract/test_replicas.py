@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+import time
 from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 
@@ -18,9 +19,27 @@ REPLICAS = ("replica-a", "replica-b")
 QUERIES = 200
 
 
+def _views_converge(session, probes: int = 20, timeout: float = 20.0) -> bool:
+    """Until `probes` consecutive probe queries get exactly one reply each: every replica then counts the others.
+
+    A replica starts answering as soon as its token is up, but another's token reaches its liveliness subscriber
+    a little later; while their views differ a query may get two replies (paas.bus.ReplicaShard). A probe whose
+    owner differs between the views is answered twice; half of them are, so 20 single answers in a row mean
+    the views agree (a chance of ~1e-6 otherwise)."""
+    deadline, run, i = time.monotonic() + timeout, 0, 0
+    while time.monotonic() < deadline:
+        replies = ask(session, pack(light_request(f"probe{i}")), timeout=10)
+        run = run + 1 if replies.count == 1 else 0
+        if run >= probes:
+            return True
+        i += 1
+    return False
+
+
 def test_two_replicas_share_200_queries_each_answered_once(private_router, private_services):
     for instance in REPLICAS:
         private_services.start_service("planner", instance, private_router.endpoint)
+    assert _views_converge(private_router.session), "the replicas never agreed on who is alive"
 
     def one(i: int) -> tuple[str, str]:
         reply = ask(private_router.session, pack(light_request(f"q{i}")), timeout=10).only()
