@@ -12,8 +12,8 @@ Lockstep (default): tick k+1 is simulated only once the agent's command for tick
 command announced it holds for tick k: `AgentCommand.hold_ticks`) or
 `agent_deadline_s` of wall time passed (then the tick counts late and the ego keeps following its last
 trajectory); 0 waits forever, for bit-exact runs. In lockstep a frame is scored after it is
-published, while the agent works on it (a frame the pipeline holds, answered in ~1 ms, during the next
-frame's wait: `HeldFrames`), and when its answer takes longer than `prestep_after_s` the NPCs and
+published, while the agent works on it (a frame the pipeline holds — answered by an announced hold at once,
+else in ~1 ms — during the next frame's wait: `HeldFrames`), and when its answer takes longer than `prestep_after_s` the NPCs and
 pedestrians take their next step while it waits (they react to the ego's state, not to its command:
 `World.prestep`), so the answer only has the ego left to move (same states and scores, shorter critical path). Real-time mode paces
 ticks on the wall clock and never waits. The run starts when the agent's liveliness token appears
@@ -166,9 +166,10 @@ def run_session(run: SimRun, rt: bus.ServiceRuntime, config: SimulatorConfig) ->
         if config.lockstep:
             # Score frame k while the agent works on it (off the critical path); the frame that ends the
             # route is thus published as 'running' before the final 'finished' tick. A frame the pipeline
-            # holds is answered in ~1 ms: step the NPCs first, so that its answer finds them done, and
-            # leave its scoring to the next frame's wait (a plan's, ~10 ms): the frame after the one that
-            # ends the route may then be published too (never scored: the keeper stops at the end).
+            # holds is answered at once (an announced hold) or in ~1 ms: step the NPCs first, so that its
+            # answer finds them done, and leave its scoring to the next frame's wait (a plan's, ~10 ms): the
+            # frame after the one that ends the route may then be published too (never scored: the keeper
+            # stops at the end).
             if held.held(run.ground_truth()):
                 run.prestep()
             else:
