@@ -11,11 +11,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
 import zenoh
 
+from paas import placement
 from paas.config import ConfigError
 
 COMMANDS = {
@@ -56,6 +58,11 @@ def _register(module_name: str, subparsers: argparse._SubParsersAction) -> None:
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The parser with every sub-command, or only the modules serving `command` when it is known."""
     parser = argparse.ArgumentParser(prog="paas", description="PaaS - Planning as a Service")
+    parser.add_argument(
+        "--cpus",
+        metavar="LIST",
+        help=f"run this process on these CPUs only, e.g. 0 or 0-1 (default ${placement.CPUS_ENV}; empty: any)",
+    )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     modules = [COMMANDS[command]] if command in COMMANDS else list(dict.fromkeys(COMMANDS.values()))
     for name in modules:
@@ -63,11 +70,21 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def _command_of(argv: list[str]) -> str | None:
+    """The sub-command's name in `argv`, past the global `--cpus LIST` (None when there is none)."""
+    rest = argv[2:] if argv[:1] == ["--cpus"] else argv[1:] if argv[:1] and argv[0].startswith("--cpus=") else argv
+    return rest[0] if rest else None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse `argv` and run the chosen sub-command; returns the process exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser(argv[0] if argv else None).parse_args(argv)
+    args = build_parser(_command_of(argv)).parse_args(argv)
     try:
+        if args.cpus is not None:
+            placement.pin_from(args.cpus, where="--cpus")
+        else:
+            placement.pin_from(os.environ.get(placement.CPUS_ENV))
         return int(args.func(args) or 0)
     except ConfigError as exc:
         print(f"paas {args.command}: configuration error: {exc}", file=sys.stderr)

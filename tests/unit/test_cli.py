@@ -63,3 +63,22 @@ def test_plan_with_unreadable_request_exits_2(argv):
         paas_command(*argv), input="[1, 2]", capture_output=True, text=True, timeout=30, cwd=REPO, env=child_env()
     )
     assert result.returncode == 2, result.stderr
+
+
+@pytest.mark.parametrize(
+    ("argv", "command"),
+    [
+        (["router", "--listen", "x"], "router"),
+        (["--cpus", "0", "router"], "router"),
+        (["--cpus=0-1", "plan", "-"], "plan"),
+        (["--cpus", "0"], None),
+        ([], None),
+    ],
+)
+def test_the_sub_command_is_found_past_the_global_cpus_option(argv, command):
+    assert cli._command_of(argv) == command
+
+
+def test_cpus_is_a_global_option_of_every_command():
+    args = cli.build_parser("health").parse_args(["--cpus", "0", "health", "router"])
+    assert args.cpus == "0" and args.command == "health"
