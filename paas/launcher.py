@@ -187,11 +187,19 @@ class Stack:
 
 
 def start_router(
-    ep: str, *, instance: str = "router", timeout: float = 15.0, log_level: str = "warning"
+    ep: str,
+    *,
+    instance: str = "router",
+    timeout: float = 15.0,
+    log_level: str = "warning",
+    env: dict[str, str] | None = None,
 ) -> tuple[ServiceProcess, zenoh.Session, LivelinessWatch]:
-    """A `paas router` listening on `ep`, plus a client session on it once its token is seen."""
+    """A `paas router` listening on `ep` (`env`: extra variables), plus a client session on it once its
+    token is seen."""
     proc = ServiceProcess(
-        f"router-{instance}", paas_command("router", "--listen", ep, "--instance", instance, "--log-level", log_level)
+        f"router-{instance}",
+        paas_command("router", "--listen", ep, "--instance", instance, "--log-level", log_level),
+        env=env,
     )
     session = watch = None
     try:
@@ -212,11 +220,21 @@ def start_router(
     return proc, session, watch
 
 
-def start_planner(ep: str, instance: str, watch: LivelinessWatch, *, timeout: float = 15.0, log_level="info"):
-    """A `paas planner` replica on router `ep`, returned once `watch` sees its liveliness token."""
+def start_planner(
+    ep: str,
+    instance: str,
+    watch: LivelinessWatch,
+    *,
+    timeout: float = 15.0,
+    log_level="info",
+    env: dict[str, str] | None = None,
+):
+    """A `paas planner` replica on router `ep` (`env`: extra variables), returned once `watch` sees its
+    liveliness token."""
     proc = ServiceProcess(
         f"planner-{instance}",
         paas_command("planner", "--connect", ep, "--instance", instance, "--log-level", log_level),
+        env=env,
     )
     try:
         watch.wait_for(keys.alive("planner", instance), timeout=timeout, proc=proc)
@@ -229,16 +247,22 @@ def start_planner(ep: str, instance: str, watch: LivelinessWatch, *, timeout: fl
 
 @contextlib.contextmanager
 def running_services(
-    planners: int = 1, *, port: int | None = None, timeout: float = 15.0, keep_logs: bool = False
+    planners: int = 1,
+    *,
+    port: int | None = None,
+    timeout: float = 15.0,
+    keep_logs: bool = False,
+    env: dict[str, str] | None = None,
 ) -> Iterator[Stack]:
-    """A router on a free loopback port and `planners` replicas (`planner-1`, ...), stopped on exit."""
+    """A router on a free loopback port and `planners` replicas (`planner-1`, ...), stopped on exit;
+    `env`: extra variables of the router and the replicas (e.g. `PAAS_CPUS`)."""
     ep = endpoint(port or free_port())
-    router, session, watch = start_router(ep, timeout=timeout)
+    router, session, watch = start_router(ep, timeout=timeout, env=env)
     procs: list[ServiceProcess] = []
     instances = [f"planner-{i + 1}" for i in range(planners)]
     try:
         for instance in instances:
-            procs.append(start_planner(ep, instance, watch, timeout=timeout))
+            procs.append(start_planner(ep, instance, watch, timeout=timeout, env=env))
         yield Stack(ep, session, watch, router, procs, instances)
     finally:
         for proc in reversed(procs):

@@ -14,6 +14,7 @@ just that part; see docs/planner-performance.md).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -127,101 +128,160 @@ def serve_floor(endpoint: str, wait_ms: float, reply_bytes: int) -> int:
     return 0
 
 
-def bench_round_trip(queries: int, *, floor: bool = True, block: int = 50) -> dict:
-    """Round trip of real queries router -> planner process -> client, minus the planner's compute.
+PLACEMENTS = ("free", "one-core", "one-core-client")
+"""`free`: the scheduler places every process; `one-core`: the router and the planner (and the floor's
+server) on one CPU (`PAAS_CPUS`: the lowest this process may use), the client free; `one-core-client`: the
+client's threads on that CPU too while it asks."""
 
-    `compute_ms` is the planner's own time from receipt of the payload to the plan (request decode and
-    validation included; the reply's encoding, ~0.03 ms, not). The round trip is split into the client's
-    request encoding, the query (transport both ways through the router, the adapter, the planner), and
-    the client's reply decoding; the overhead is round trip - compute_ms."""
-    from paas import bus
-    from paas.launcher import ServiceProcess, paas_command, running_services
-    from schemas import keys
-    from schemas.planner import PlanReply
-    from services.planner.client import PlannerClient
 
-    req = standard_request(10)
-    with running_services(planners=1) as stack, PlannerClient(connect=[stack.endpoint], timeout=5.0) as client:
-        warm = [client.plan(req).stats.compute_ms for _ in range(20)]
-        payload = bus.encode(req)
-        raw = client.plan_raw(payload)
-        floor_proc = floor_querier = None
+def placement_env(placement: str) -> dict[str, str]:
+    """Extra environment of the router, planner and floor processes for `placement`."""
+    from paas import placement as cpu_placement
+
+    if placement not in PLACEMENTS:
+        raise ValueError(f"placement {placement!r}: one of {', '.join(PLACEMENTS)}")
+    if placement == "free":
+        return {}
+    return {cpu_placement.CPUS_ENV: str(min(cpu_placement.allowed_cpus()))}
+
+
+class _RoundTripStack:
+    """One placement's router, planner and floor processes, with the client's queriers and samples."""
+
+    def __init__(self, stack: contextlib.ExitStack, placement: str, req, floor: bool) -> None:
+        from paas import bus
+        from paas import placement as cpu_placement
+        from paas.launcher import ServiceProcess, paas_command, running_services
+        from schemas import keys
+        from services.planner.client import PlannerClient
+
+        env = placement_env(placement)
+        self.placement, self.env, self.req = placement, env, req
+        self.all_cpus = cpu_placement.allowed_cpus()
+        self.client_cpus = (
+            cpu_placement.parse_cpus(env[cpu_placement.CPUS_ENV]) if placement.endswith("client") else None
+        )
+        services = stack.enter_context(running_services(planners=1, env=env))
+        self.client = stack.enter_context(PlannerClient(connect=[services.endpoint], timeout=5.0))
+        warm = [self.client.plan(req).stats.compute_ms for _ in range(20)]
+        self.payload = bus.encode(req)
+        self.reply_bytes = len(self.client.plan_raw(self.payload))
+        self.floor_querier = None
+        self.wait_ms = statistics.median(warm)
         if floor:
             # The floor waits as long as the planner computes and answers as many bytes: what is left of the
             # round trip is Zenoh's (two hops through the router, the wake-ups) and the adapters'.
-            wait_ms = statistics.median(warm)
-            floor_proc = ServiceProcess(
-                "bench-floor",
+            proc = ServiceProcess(
+                f"bench-floor-{placement}",
                 paas_command(
                     "bench",
                     "planner",
                     "--serve-floor",
-                    stack.endpoint,
+                    services.endpoint,
                     "--floor-wait-ms",
-                    f"{wait_ms:.3f}",
+                    f"{self.wait_ms:.3f}",
                     "--floor-reply-bytes",
-                    str(len(raw)),
+                    str(self.reply_bytes),
                 ),
+                env=env,
             )
-            stack.watch.wait_for(keys.alive(FLOOR_SERVICE, FLOOR_INSTANCE), timeout=15.0, proc=floor_proc)
-            floor_querier = bus.FirstReplyQuerier(client.session, keys.BENCH_FLOOR, timeout=5.0)
+            stack.callback(proc.cleanup)
+            stack.callback(proc.stop)
+            services.watch.wait_for(keys.alive(FLOOR_SERVICE, FLOOR_INSTANCE), timeout=15.0, proc=proc)
+            self.floor_querier = bus.FirstReplyQuerier(self.client.session, keys.BENCH_FLOOR, timeout=5.0)
+            stack.callback(self.floor_querier.undeclare)
             for _ in range(20):
-                floor_querier.ask(payload)
-        rtt, compute, enc, dec, floor_rtt = [], [], [], [], []
+                self.floor_querier.ask(self.payload)
+        self.rtt, self.compute, self.enc, self.dec, self.floor_rtt = [], [], [], [], []
+
+    def run_block(self, n: int) -> None:
+        """`n` planner queries, then `n` floor queries (the same machine state for both)."""
+        from paas import placement as cpu_placement
+
+        if self.client_cpus is not None:
+            cpu_placement.pin(self.client_cpus)  # every thread of this process: ours and Zenoh's
         try:
-            done = 0
-            while done < queries:  # blocks of planner and floor queries in turn: the same machine state
-                for _ in range(min(block, queries - done)):
-                    t0 = time.perf_counter()
-                    payload = bus.encode(req)
-                    t1 = time.perf_counter()
-                    raw = client.plan_raw(payload)
-                    t2 = time.perf_counter()
-                    reply = bus.decode(raw, PlanReply)
-                    t3 = time.perf_counter()
-                    rtt.append((t3 - t0) * 1e3)
-                    enc.append((t1 - t0) * 1e3)
-                    dec.append((t3 - t2) * 1e3)
-                    compute.append(reply.stats.compute_ms)
-                if floor_querier is not None:
-                    for _ in range(min(block, queries - done)):
-                        t0 = time.perf_counter()
-                        floor_querier.ask(payload)
-                        floor_rtt.append((time.perf_counter() - t0) * 1e3)
-                done += min(block, queries - done)
+            self._ask(n)
         finally:
-            if floor_querier is not None:
-                floor_querier.undeclare()
-            if floor_proc is not None:
-                floor_proc.stop()
-                floor_proc.cleanup()
-    overhead = np.asarray(rtt) - np.asarray(compute)
-    floor_part = {}
-    if floor_rtt:
-        floor_over = np.asarray(floor_rtt) - wait_ms
-        floor_part = {
-            "floor_wait_ms": round(wait_ms, 3),
-            "floor_overhead_p10_ms": round(percentile(floor_over, 10), 3),
-            "floor_overhead_p50_ms": round(percentile(floor_over, 50), 3),
-            "floor_overhead_p90_ms": round(percentile(floor_over, 90), 3),
-            "floor_overhead_p99_ms": round(percentile(floor_over, 99), 3),
+            if self.client_cpus is not None:
+                cpu_placement.pin(self.all_cpus)
+
+    def _ask(self, n: int) -> None:
+        from paas import bus
+        from schemas.planner import PlanReply
+
+        for _ in range(n):
+            t0 = time.perf_counter()
+            payload = bus.encode(self.req)
+            t1 = time.perf_counter()
+            raw = self.client.plan_raw(payload)
+            t2 = time.perf_counter()
+            reply = bus.decode(raw, PlanReply)
+            t3 = time.perf_counter()
+            self.rtt.append((t3 - t0) * 1e3)
+            self.enc.append((t1 - t0) * 1e3)
+            self.dec.append((t3 - t2) * 1e3)
+            self.compute.append(reply.stats.compute_ms)
+        if self.floor_querier is not None:
+            for _ in range(n):
+                t0 = time.perf_counter()
+                self.floor_querier.ask(self.payload)
+                self.floor_rtt.append((time.perf_counter() - t0) * 1e3)
+
+    def summary(self) -> dict:
+        overhead = np.asarray(self.rtt) - np.asarray(self.compute)
+        floor_part = {}
+        if self.floor_rtt:
+            floor_over = np.asarray(self.floor_rtt) - self.wait_ms
+            floor_part = {
+                "floor_wait_ms": round(self.wait_ms, 3),
+                "floor_overhead_p10_ms": round(percentile(floor_over, 10), 3),
+                "floor_overhead_p50_ms": round(percentile(floor_over, 50), 3),
+                "floor_overhead_p90_ms": round(percentile(floor_over, 90), 3),
+                "floor_overhead_p99_ms": round(percentile(floor_over, 99), 3),
+            }
+        return {
+            "placement": self.placement,
+            "cpus": self.env.get("PAAS_CPUS", ""),
+            "queries": len(self.rtt),
+            "request_bytes": len(self.payload),
+            "reply_bytes": self.reply_bytes,
+            "round_trip_p50_ms": round(percentile(self.rtt, 50), 3),
+            "round_trip_p99_ms": round(percentile(self.rtt, 99), 3),
+            "compute_p50_ms": round(percentile(self.compute, 50), 3),
+            "overhead_p10_ms": round(percentile(overhead, 10), 3),
+            "overhead_p50_ms": round(percentile(overhead, 50), 3),
+            "overhead_p90_ms": round(percentile(overhead, 90), 3),
+            "overhead_p99_ms": round(percentile(overhead, 99), 3),
+            "client_encode_p50_ms": round(percentile(self.enc, 50), 3),
+            "client_decode_p50_ms": round(percentile(self.dec, 50), 3),
+            "load_average_1min": round(os.getloadavg()[0], 2),
+            **floor_part,
         }
-    return {
-        "queries": queries,
-        "request_bytes": len(payload),
-        "reply_bytes": len(raw),
-        "round_trip_p50_ms": round(percentile(rtt, 50), 3),
-        "round_trip_p99_ms": round(percentile(rtt, 99), 3),
-        "compute_p50_ms": round(percentile(compute, 50), 3),
-        "overhead_p10_ms": round(percentile(overhead, 10), 3),
-        "overhead_p50_ms": round(percentile(overhead, 50), 3),
-        "overhead_p90_ms": round(percentile(overhead, 90), 3),
-        "overhead_p99_ms": round(percentile(overhead, 99), 3),
-        "client_encode_p50_ms": round(percentile(enc, 50), 3),
-        "client_decode_p50_ms": round(percentile(dec, 50), 3),
-        "load_average_1min": round(os.getloadavg()[0], 2),
-        **floor_part,
-    }
+
+
+def bench_round_trip(
+    queries: int, *, floor: bool = True, block: int = 50, placements: tuple[str, ...] = ("free",)
+) -> list[dict]:
+    """Round trip of real queries router -> planner process -> client, minus the planner's compute; one
+    result per placement (`PLACEMENTS`), each with its own router, planner and floor processes.
+
+    `compute_ms` is the planner's own time from receipt of the payload to the plan (request decode and
+    validation included; the reply's encoding, ~0.03 ms, not). The round trip is split into the client's
+    request encoding, the query (transport both ways through the router, the adapter, the planner), and
+    the client's reply decoding; the overhead is round trip - compute_ms. The placements' stacks run at
+    once (the idle ones wait on their sockets) and take blocks of queries in turn, so that all see the same
+    machine state."""
+    req = standard_request(10)
+    with contextlib.ExitStack() as stack:
+        runs = [_RoundTripStack(stack, placement, req, floor) for placement in placements]
+        done = 0
+        while done < queries:
+            n = min(block, queries - done)
+            for run in runs:
+                run.run_block(n)
+            done += n
+        return [run.summary() for run in runs]
 
 
 def print_table(result: dict, out=sys.stdout) -> None:
@@ -229,27 +289,51 @@ def print_table(result: dict, out=sys.stdout) -> None:
     print(f"PaaS planner benchmark - CPU: {result['cpu']} ({result['cores']} cores){cycles}", file=out)
     if result.get("core"):
         print_core(result, out)
-    rt = result.get("round_trip")
-    if rt:
-        print(
-            f"Zenoh round trip ({rt['queries']} queries via a Python router): p50 {rt['round_trip_p50_ms']:.2f} ms,"
-            f" p99 {rt['round_trip_p99_ms']:.2f} ms; overhead (round trip - compute) p50 {rt['overhead_p50_ms']:.2f}"
-            f" ms (p10 {rt['overhead_p10_ms']:.2f}, p90 {rt['overhead_p90_ms']:.2f}), p99 {rt['overhead_p99_ms']:.2f}"
-            f" ms (client encode {rt['client_encode_p50_ms']:.3f} ms, decode {rt['client_decode_p50_ms']:.3f} ms;"
-            f" {rt['request_bytes']} B request, {rt['reply_bytes']} B reply; load average"
-            f" {rt['load_average_1min']:.1f}); compute = receipt to plan, request decode included, reply encode"
-            " (~0.04 ms) not",
-            file=out,
+    runs = result.get("round_trip") or []
+    if runs:
+        print_round_trip(runs, out)
+
+
+PLACEMENT_LABELS = {
+    "free": "free (the scheduler's)",
+    "one-core": "router + planner on CPU {cpus}",
+    "one-core-client": "router + planner + client, CPU {cpus}",
+}
+
+
+def print_round_trip(runs: list[dict], out=sys.stdout) -> None:
+    """One row per placement: round trip, compute, overhead (round trip - compute) and Zenoh's floor (ms)."""
+    first = runs[0]
+    print(
+        f"Zenoh round trip, {first['queries']} queries per placement via a Python router ({first['request_bytes']} B"
+        f" request, {first['reply_bytes']} B reply; load average {first['load_average_1min']:.1f}); overhead ="
+        " round trip - compute (compute: receipt to plan, request decode included, reply encode ~0.04 ms not); floor"
+        " = the same router and sizes, a server that only busy-waits the planner's median compute",
+        file=out,
+    )
+    head = (
+        f"{'placement':<34}{'rtt p50':>8}{'rtt p99':>8}{'compute':>8}{'overhead p50 (p10-p90)':>24}{'p99':>6}"
+        f"{'floor p50 (p10-p90)':>21}{'p99':>6}{'planner share':>14}"
+    )
+    print(head, file=out)
+    print("-" * len(head), file=out)
+    for rt in runs:
+        label = PLACEMENT_LABELS.get(rt["placement"], rt["placement"]).format(cpus=rt.get("cpus", ""))
+        over = f"{rt['overhead_p50_ms']:.2f} ({rt['overhead_p10_ms']:.2f}-{rt['overhead_p90_ms']:.2f})"
+        line = (
+            f"{label:<34}{rt['round_trip_p50_ms']:>8.2f}{rt['round_trip_p99_ms']:>8.2f}{rt['compute_p50_ms']:>8.2f}"
+            f"{over:>24}{rt['overhead_p99_ms']:>6.2f}"
         )
         if "floor_overhead_p50_ms" in rt:
-            print(
-                f"Zenoh floor (the same router, request and reply sizes; a server that only busy-waits"
-                f" {rt['floor_wait_ms']:.2f} ms, the planner's median compute): overhead p50"
-                f" {rt['floor_overhead_p50_ms']:.2f} ms (p10 {rt['floor_overhead_p10_ms']:.2f}, p90"
-                f" {rt['floor_overhead_p90_ms']:.2f}), p99 {rt['floor_overhead_p99_ms']:.2f} ms; the planner's own share"
-                f" of the overhead p50: {rt['overhead_p50_ms'] - rt['floor_overhead_p50_ms']:.2f} ms",
-                file=out,
-            )
+            floor = f"{rt['floor_overhead_p50_ms']:.2f} ({rt['floor_overhead_p10_ms']:.2f}-{rt['floor_overhead_p90_ms']:.2f})"
+            share = rt["overhead_p50_ms"] - rt["floor_overhead_p50_ms"]
+            line += f"{floor:>21}{rt['floor_overhead_p99_ms']:>6.2f}{share:>14.2f}"
+        print(line, file=out)
+    print(
+        f"client encode {first['client_encode_p50_ms']:.3f} ms, decode {first['client_decode_p50_ms']:.3f} ms (p50);"
+        " target: overhead p50 <= 1 ms",
+        file=out,
+    )
 
 
 def print_core(result: dict, out=sys.stdout) -> None:
@@ -285,6 +369,12 @@ def main(argv: list[str] | None = None) -> int:
     only.add_argument("--no-round-trip", action="store_true", help="skip the Zenoh round-trip measurement")
     only.add_argument("--round-trip-only", action="store_true", help="only the Zenoh round-trip measurement")
     ap.add_argument("--no-floor", action="store_true", help="skip the Zenoh floor beside the round trip")
+    ap.add_argument(
+        "--placement",
+        choices=("both", *PLACEMENTS),
+        default="both",
+        help="round trip with the router and planner placed freely, on one CPU, or both side by side (default)",
+    )
     ap.add_argument("--serve-floor", metavar="ENDPOINT", help=argparse.SUPPRESS)  # the floor's own process
     ap.add_argument("--floor-wait-ms", type=float, default=0.0, help=argparse.SUPPRESS)
     ap.add_argument("--floor-reply-bytes", type=int, default=0, help=argparse.SUPPRESS)
@@ -295,7 +385,8 @@ def main(argv: list[str] | None = None) -> int:
     result = {"cpu": cpu_model(), "cores": os.cpu_count(), "cycles": args.cycles}
     result["core"] = [] if args.round_trip_only else bench_core(args.cycles)
     if not args.no_round_trip:
-        result["round_trip"] = bench_round_trip(args.queries, floor=not args.no_floor)
+        placements = PLACEMENTS if args.placement == "both" else (args.placement,)
+        result["round_trip"] = bench_round_trip(args.queries, floor=not args.no_floor, placements=placements)
     if args.json:
         print(json.dumps(result, indent=2))
     else:
