@@ -13,7 +13,10 @@
 # default demo), PAAS_OUT (host folder for the recording <session>.mcap and <session>.results.json,
 # default ./out; it must be writable by uid 10001, the image's user), PAAS_MAPS (the CARLA .xodr
 # towns, default ../shared/maps/carla as in development), PAAS_PLANNER_TIMEOUT (s the pipeline waits
-# for a plan before it brakes, default 0.3), PAAS_BASE_IMAGE (the image's base).
+# for a plan before it brakes, default 0.3), PAAS_BASE_IMAGE (the image's base), PAAS_CPUS_ROUTER and
+# PAAS_CPUS_PLANNER (CPU lists, e.g. 0, for the router's and the planner's processes, default empty: the
+# scheduler's choice; one CPU for both cuts the planner's round trip on small VMs, see
+# docs/planner-performance.md "Placement"; with planner replicas give the planner more CPUs).
 # The router is a plain Zenoh router: it can be swapped for the eclipse/zenoh (zenohd) image; then
 # change the router healthcheck to a TCP check.
 
@@ -38,6 +41,8 @@ services:
   router:
     <<: *paas
     command: ["paas", "router", "--listen", "tcp/0.0.0.0:7447"]
+    environment:
+      PAAS_CPUS: ${PAAS_CPUS_ROUTER:-}
     ports:
       - "127.0.0.1:7447:7447"
     healthcheck:
@@ -49,6 +54,7 @@ services:
     command: ["paas", "planner", "--connect", "tcp/router:7447"]
     environment:
       PAAS_PLANNER_LOG_LEVEL: info
+      PAAS_CPUS: ${PAAS_CPUS_PLANNER:-}
     depends_on:
       router:
         condition: service_healthy

@@ -211,3 +211,15 @@ def test_the_project_compose_file_plans_every_service():
     assert plan.folders == [Path("/tmp/paas-out")], "only writable mounts are created"
     assert all(r.option("--connect") == plan.endpoint for r in plan.replicas if r.name != "router")
     assert all(r.health == r.name for r in plan.replicas if r.name != "recorder") and plan.of("recorder")[0].health
+
+
+def test_the_router_and_planner_cpus_reach_their_processes_as_paas_cpus():
+    base = {"PAAS_SESSION": "t1", "PAAS_OUT": "/tmp/paas-out"}
+    free = rc.plan(rc.load(REPO / "compose.yaml", base), free_port=ports())
+    assert free.of("router")[0].environment["PAAS_CPUS"] == ""  # empty: the scheduler's choice
+    assert free.of("planner")[0].environment["PAAS_CPUS"] == ""
+    env = {**base, "PAAS_CPUS_ROUTER": "0", "PAAS_CPUS_PLANNER": "0-1"}
+    placed = rc.plan(rc.load(REPO / "compose.yaml", env), free_port=ports())
+    assert placed.of("router")[0].environment["PAAS_CPUS"] == "0"
+    assert placed.of("planner")[0].environment["PAAS_CPUS"] == "0-1"
+    assert "PAAS_CPUS" not in placed.of("simulator")[0].environment
