@@ -2,8 +2,8 @@
 
 Why: on a small VM whose idle vCPUs halt, every hop of a query that wakes a thread on another, halted vCPU
 pays for that vCPU's wake-up. A router and a planner that share one CPU hand the query and the reply to
-each other on a CPU that is awake (`paas bench planner --round-trip-only` measures both placements;
-docs/planner-performance.md, "Placement"). compose.yaml passes `PAAS_ROUTER_CPUS` / `PAAS_PLANNER_CPUS`
+each other on a CPU that is awake (`paas bench planner --round-trip-only` measures the placements side by side;
+docs/planner-performance.md, "Placement"). compose.yaml passes `PAAS_CPUS_ROUTER` / `PAAS_CPUS_PLANNER`
 to those services as their `PAAS_CPUS`; empty (the default) leaves the placement to the scheduler.
 
 LIST is the kernel's cpu-list syntax: `0`, `0-1`, `0,2-3`. It must name CPUs this process may run on
