@@ -229,6 +229,8 @@ class _RoundTripStack:
                 self.floor_rtt.append((time.perf_counter() - t0) * 1e3)
 
     def summary(self) -> dict:
+        from paas import placement as cpu_placement
+
         overhead = np.asarray(self.rtt) - np.asarray(self.compute)
         floor_part = {}
         if self.floor_rtt:
@@ -242,7 +244,7 @@ class _RoundTripStack:
             }
         return {
             "placement": self.placement,
-            "cpus": self.env.get("PAAS_CPUS", ""),
+            "cpus": self.env.get(cpu_placement.CPUS_ENV, ""),
             "queries": len(self.rtt),
             "request_bytes": len(self.payload),
             "reply_bytes": self.reply_bytes,
